@@ -1,0 +1,325 @@
+"""YAML config -> frozen typed objects, validated in this one place.
+
+A config file holds the sections ``robot``, ``camera``, ``pan``, ``vision``, ``control``,
+``map`` and (for simulated robots) ``sim``. Every key has a type, a default and, where it
+matters, a range or a set of choices, declared once on the dataclass field with :func:`spec`.
+Unknown keys, wrong types and out-of-range values raise :class:`~onboard.errors.ConfigError`
+naming the file, the dotted key and the bad value. ``--set dotted.key=value`` overrides are
+parsed as YAML scalars and validated exactly like file values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Literal, TypeVar
+
+import yaml
+
+from onboard.errors import ConfigError
+
+T = TypeVar("T")
+
+
+def spec(default: Any, *, lo: float | None = None, hi: float | None = None,
+         doc: str = "") -> Any:
+    """A config field with a default, an inclusive range [lo, hi] and a one-line doc."""
+    if isinstance(default, list):
+        default = tuple(default)
+    return field(default=default, metadata={"lo": lo, "hi": hi, "doc": doc})
+
+
+def section(cls: type[T]) -> Any:
+    """A nested config section whose defaults are the section's own defaults."""
+    return field(default_factory=cls)
+
+
+RobotKind = Literal["create1", "create2", "p3at"]
+
+
+@dataclass(frozen=True)
+class RobotConfig:
+    """The mobile base: protocol, port and the kinematic limits the base class enforces."""
+
+    kind: RobotKind = spec("create2", doc="create1 (OI v2), create2 (Roomba 600 OI) or p3at (ARCOS)")
+    port: str = spec("/dev/robot/base", doc="pyserial URL: device, pty path, socket://host:port, loop://")
+    baud: int = spec(115200, lo=300, hi=1_000_000)
+    name: str = spec("robot", doc="robot name recorded in the map")
+    wheel_base_m: float = spec(0.235, lo=0.05, hi=2.0, doc="distance between the wheels")
+    max_speed_m_s: float = spec(0.3, lo=0.0, hi=1.5)
+    max_turn_rate_rad_s: float = spec(1.0, lo=0.0, hi=6.0)
+    max_accel_m_s2: float = spec(0.5, lo=0.01, hi=5.0)
+    max_turn_accel_rad_s2: float = spec(2.0, lo=0.01, hi=20.0)
+    command_timeout_s: float = spec(0.5, lo=0.05, hi=10.0,
+                                    doc="host-side motion watchdog: stop when commands stop coming")
+    connect_timeout_s: float = spec(3.0, lo=0.1, hi=60.0)
+
+
+@dataclass(frozen=True)
+class MountConfig:
+    """Where the camera sits on the robot: height, tilt (positive = looking down), offset."""
+
+    height_m: float = spec(0.3, lo=0.0, hi=3.0)
+    tilt_deg: float = spec(0.0, lo=-60.0, hi=60.0, doc="pitch about the camera x axis, + looks down")
+    offset_x_m: float = spec(0.0, lo=-1.0, hi=1.0, doc="pan axis ahead of the robot centre")
+    offset_y_m: float = spec(0.0, lo=-1.0, hi=1.0, doc="pan axis left of the robot centre")
+
+
+CameraKind = Literal["v4l2", "replay", "sim"]
+
+
+@dataclass(frozen=True)
+class CameraConfig:
+    """The webcam: source, resolution and the pinhole intrinsics K = [[fx,0,cx],[0,fy,cy],[0,0,1]]."""
+
+    kind: CameraKind = spec("v4l2")
+    device: str = spec("/dev/video0", doc="V4L2 index or path; a folder or video file for replay")
+    width: int = spec(320, lo=16, hi=4096)
+    height: int = spec(240, lo=16, hi=4096)
+    fps: float = spec(15.0, lo=0.1, hi=240.0)
+    fx: float = spec(300.0, lo=1.0, hi=20000.0)
+    fy: float = spec(300.0, lo=1.0, hi=20000.0)
+    cx: float = spec(160.0, lo=0.0, hi=4096.0)
+    cy: float = spec(120.0, lo=0.0, hi=4096.0)
+    distortion: tuple[float, ...] = spec((0.0, 0.0, 0.0, 0.0, 0.0), doc="k1 k2 p1 p2 k3 (OpenCV order)")
+    frame_timeout_s: float = spec(2.0, lo=0.05, hi=60.0, doc="no frame for this long = camera lost")
+    mount: MountConfig = section(MountConfig)
+
+
+PanKind = Literal["phidget", "sim", "fixed"]
+
+
+@dataclass(frozen=True)
+class PanConfig:
+    """The pan servo that turns the camera (angle phi, + turns left), and its calibration."""
+
+    kind: PanKind = spec("phidget")
+    serial_number: int = spec(-1, lo=-1, hi=2**31 - 1, doc="Phidget serial, -1 = any")
+    channel: int = spec(0, lo=0, hi=15)
+    min_deg: float = spec(-90.0, lo=-180.0, hi=0.0)
+    max_deg: float = spec(90.0, lo=0.0, hi=180.0)
+    speed_deg_s: float = spec(120.0, lo=1.0, hi=2000.0, doc="velocity limit")
+    accel_deg_s2: float = spec(600.0, lo=1.0, hi=50000.0)
+    center_position: float = spec(90.0, lo=0.0, hi=360.0, doc="servo position at pan 0")
+    position_per_deg: float = spec(1.0, lo=-10.0, hi=10.0, doc="servo units per degree; sign = direction")
+    min_pulse_us: float = spec(600.0, lo=100.0, hi=4000.0)
+    max_pulse_us: float = spec(2400.0, lo=100.0, hi=4000.0)
+    failsafe_ms: int = spec(1000, lo=0, hi=60000, doc="servo disengages if the host stops; 0 = off")
+    attach_timeout_s: float = spec(2.0, lo=0.05, hi=60.0)
+
+
+@dataclass(frozen=True)
+class SiftConfig:
+    """OpenCV SIFT settings (cv2.SIFT_create)."""
+
+    n_features: int = spec(0, lo=0, hi=100000, doc="0 = keep all")
+    n_octave_layers: int = spec(3, lo=1, hi=10)
+    contrast_threshold: float = spec(0.03, lo=0.0, hi=1.0)
+    edge_threshold: float = spec(10.0, lo=1.0, hi=100.0)
+    sigma: float = spec(1.6, lo=0.5, hi=5.0)
+
+
+@dataclass(frozen=True)
+class KeyframeConfig:
+    """Paper IV-B: add an image when it is similar to the last vertex but shares few features."""
+
+    max_shared_features: int = spec(60, lo=0, hi=100000,
+                                    doc="insert when inliers with the last vertex fall to this")
+    min_features: int = spec(20, lo=0, hi=100000, doc="frames with fewer features never become vertices")
+
+
+@dataclass(frozen=True)
+class VisionConfig:
+    """Features, matching and two-view geometry."""
+
+    sift: SiftConfig = section(SiftConfig)
+    ratio: float = spec(0.8, lo=0.1, hi=1.0, doc="Lowe's ratio test")
+    ransac_method: Literal["magsac", "ransac"] = spec("magsac")
+    ransac_threshold_px: float = spec(1.5, lo=0.05, hi=20.0, doc="symmetric epipolar distance, px")
+    ransac_confidence: float = spec(0.999, lo=0.5, hi=0.999999)
+    ransac_max_iters: int = spec(2000, lo=10, hi=1000000)
+    min_inliers: int = spec(20, lo=8, hi=100000, doc="a localization or an edge needs this many")
+    max_candidates: int = spec(3, lo=1, hi=100, doc="top-voted vertices verified by RANSAC")
+    keyframe: KeyframeConfig = section(KeyframeConfig)
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    """Four-stage epipolar servo (paper III-B): gains k1..k5 and stage thresholds."""
+
+    loop_hz: float = spec(15.0, lo=0.5, hi=200.0)
+    k1: float = spec(0.01, lo=0.0, hi=10.0, doc="stage 1: u2 = -k1 e_au   [rad/s per px]")
+    k2: float = spec(0.01, lo=0.0, hi=10.0, doc="stage 2: u3 = -k2 (e_au - e_du)   [rad/s per px]")
+    k3: float = spec(0.01, lo=0.0, hi=10.0, doc="stage 3: u1 = -k3 Err_pix   [m/s per px]")
+    k4: float = spec(0.01, lo=0.0, hi=10.0, doc="stage 4: u2 = -k4 Err_pix   [rad/s per px]")
+    k5: float = spec(1.0, lo=0.0, hi=10.0, doc="stage 4: u3 = -k5 phi   [1/s]")
+    e_au_threshold_px: float = spec(2.0, lo=0.01, hi=500.0)
+    e_diff_threshold_px: float = spec(2.0, lo=0.01, hi=500.0)
+    err_pix_threshold_px: float = spec(3.0, lo=0.01, hi=500.0)
+    phi_threshold_deg: float = spec(1.0, lo=0.01, hi=90.0)
+    settle_ticks: int = spec(3, lo=1, hi=1000, doc="a stage ends when its error stays below threshold this long")
+    stage_timeout_s: float = spec(30.0, lo=0.1, hi=3600.0)
+    min_matches: int = spec(12, lo=8, hi=10000, doc="fewer matches = view lost: sweep, then relocalize")
+    stall_timeout_s: float = spec(1.0, lo=0.05, hi=60.0, doc="loop watchdog: stop motors if a tick takes longer")
+
+
+@dataclass(frozen=True)
+class MapConfig:
+    """The map file and its feature search index."""
+
+    file: str = spec("map.sqlite")
+    index: Literal["auto", "exact", "hnsw"] = spec("auto", doc="auto = exact below ann_threshold features")
+    ann_threshold: int = spec(50000, lo=0, hi=10**9)
+
+
+@dataclass(frozen=True)
+class SimConfig:
+    """Simulated robot (only for kind=sim devices and missions)."""
+
+    seed: int = spec(0, lo=0, hi=2**31 - 1)
+    start_x_m: float = spec(0.0, lo=-1000.0, hi=1000.0)
+    start_y_m: float = spec(0.0, lo=-1000.0, hi=1000.0)
+    start_theta_deg: float = spec(0.0, lo=-360.0, hi=360.0)
+    image_noise: float = spec(0.0, lo=0.0, hi=50.0, doc="pixel noise sigma, grey levels")
+
+
+@dataclass(frozen=True)
+class Config:
+    """A whole robot configuration."""
+
+    robot: RobotConfig = section(RobotConfig)
+    camera: CameraConfig = section(CameraConfig)
+    pan: PanConfig = section(PanConfig)
+    vision: VisionConfig = section(VisionConfig)
+    control: ControlConfig = section(ControlConfig)
+    map: MapConfig = section(MapConfig)
+    sim: SimConfig = section(SimConfig)
+    source: str = field(default="<defaults>", compare=False, metadata={"internal": True})
+
+
+def load_config(path: str | Path | None = None, overrides: typing.Sequence[str] = ()) -> Config:
+    """Load ``path`` (None = defaults), apply ``key=value`` overrides, validate, freeze."""
+    name = str(path) if path is not None else "<defaults>"
+    data: dict[str, Any] = {}
+    if path is not None:
+        try:
+            text = Path(path).read_text(encoding="utf-8")
+        except OSError as err:
+            raise ConfigError(f"{name}: cannot read config file ({err.strerror})") from err
+        try:
+            loaded = yaml.safe_load(text)
+        except yaml.YAMLError as err:
+            raise ConfigError(f"{name}: not valid YAML: {err}") from err
+        if loaded is None:
+            loaded = {}
+        if not isinstance(loaded, dict):
+            raise ConfigError(f"{name}: the top level must be a mapping of sections, got {type(loaded).__name__}")
+        data = loaded
+    for item in overrides:
+        _apply_override(data, item, name)
+    cfg = _build(Config, data, "", name)
+    return dataclasses.replace(cfg, source=name)
+
+
+def config_from_dict(data: dict[str, Any], source: str = "<dict>") -> Config:
+    """Validate an in-memory mapping exactly like a file (used by simulations and tests)."""
+    return dataclasses.replace(_build(Config, data, "", source), source=source)
+
+
+def config_to_dict(cfg: Any) -> dict[str, Any]:
+    """The resolved config as plain data (for ``config check`` and run logs)."""
+    out: dict[str, Any] = {}
+    for f in dataclasses.fields(cfg):
+        if f.metadata.get("internal"):
+            continue
+        value = getattr(cfg, f.name)
+        if dataclasses.is_dataclass(value):
+            out[f.name] = config_to_dict(value)
+        elif isinstance(value, tuple):
+            out[f.name] = list(value)
+        else:
+            out[f.name] = value
+    return out
+
+
+def _apply_override(data: dict[str, Any], item: str, name: str) -> None:
+    key, sep, raw = item.partition("=")
+    if not sep or not key.strip():
+        raise ConfigError(f"--set {item!r}: expected dotted.key=value")
+    try:
+        value = yaml.safe_load(raw) if raw.strip() else ""
+    except yaml.YAMLError as err:
+        raise ConfigError(f"--set {key}: value {raw!r} is not a YAML scalar: {err}") from err
+    parts = key.strip().split(".")
+    node = data
+    for part in parts[:-1]:
+        child = node.setdefault(part, {})
+        if not isinstance(child, dict):
+            raise ConfigError(f"{name}: --set {key}: '{part}' is not a section")
+        node = child
+    node[parts[-1]] = value
+
+
+def _build(cls: type[T], data: Any, prefix: str, name: str) -> T:
+    where = prefix.rstrip(".") or "top level"
+    if not isinstance(data, dict):
+        raise ConfigError(f"{name}: {where}: expected a mapping, got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls) if not f.metadata.get("internal")}  # type: ignore[arg-type]
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ConfigError(f"{name}: unknown key '{prefix}{unknown[0]}' (known: {', '.join(sorted(fields))})")
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        f = fields[key]
+        kwargs[key] = _coerce(hints[key], value, f, f"{prefix}{key}", name)
+    return cls(**kwargs)
+
+
+def _coerce(tp: Any, value: Any, f: dataclasses.Field[Any], key: str, name: str) -> Any:
+    if dataclasses.is_dataclass(tp):
+        return _build(tp, value if value is not None else {}, key + ".", name)  # type: ignore[arg-type]
+    origin = typing.get_origin(tp)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            raise ConfigError(f"{name}: {key}: {value!r} is not one of {', '.join(map(str, choices))}")
+        return value
+    if origin in (tuple, list):
+        if not isinstance(value, (list, tuple)):
+            raise ConfigError(f"{name}: {key}: expected a list of numbers, got {value!r}")
+        return tuple(_number(float, v, f, f"{key}[{i}]", name) for i, v in enumerate(value))
+    if origin in (typing.Union, types.UnionType):
+        raise TypeError(f"config field {key} uses an unsupported union type")
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{name}: {key}: expected true or false, got {value!r}")
+        return value
+    if tp is str:
+        if isinstance(value, bool) or not isinstance(value, (str, int, float)):
+            raise ConfigError(f"{name}: {key}: expected a string, got {value!r}")
+        return str(value)
+    if tp in (int, float):
+        return _number(tp, value, f, key, name)
+    raise TypeError(f"config field {key} has unsupported type {tp!r}")
+
+
+def _number(tp: type, value: Any, f: dataclasses.Field[Any], key: str, name: str) -> Any:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{name}: {key}: expected a number, got {value!r}")
+    if tp is int:
+        if isinstance(value, float) and not value.is_integer():
+            raise ConfigError(f"{name}: {key}: expected a whole number, got {value!r}")
+        value = int(value)
+    else:
+        value = float(value)
+        if not math.isfinite(value):
+            raise ConfigError(f"{name}: {key}: {value!r} is not a finite number")
+    lo, hi = f.metadata.get("lo"), f.metadata.get("hi")
+    if (lo is not None and value < lo) or (hi is not None and value > hi):
+        raise ConfigError(f"{name}: {key}: {value!r} is out of range [{lo}, {hi}]")
+    return value

@@ -1,0 +1,57 @@
+"""The one error tree of onboard.
+
+Every error a user can cause or a device can raise is an :class:`OnboardError`, mixed with the
+builtin it refines so callers can also catch ``ValueError``/``OSError``/``TimeoutError``.
+Messages name what to fix: the config file and dotted key, the port, the map file.
+The CLI maps :class:`UserInputError` subclasses to exit code 2 and everything else to 1.
+"""
+
+from __future__ import annotations
+
+
+class OnboardError(Exception):
+    """Base of every error onboard raises on purpose."""
+
+
+class UserInputError(OnboardError):
+    """Bad input from the user (config, files, arguments): exit code 2."""
+
+
+class ConfigError(UserInputError, ValueError):
+    """A config file, key or value is wrong; the message names file, dotted key and value."""
+
+
+class InputFileError(UserInputError, ValueError):
+    """An input file (image, route, run log) is missing or unreadable."""
+
+
+class MapError(OnboardError):
+    """The map file or the appearance graph cannot do what was asked."""
+
+
+class MapFileError(MapError, UserInputError):
+    """The map file is corrupt, truncated, foreign or of another schema version."""
+
+
+class PlanningError(MapError):
+    """No path in the appearance graph (e.g. the goal is unreachable)."""
+
+
+class DriverError(OnboardError, OSError):
+    """A device (robot base, pan servo, camera) failed; the message names the port/channel."""
+
+
+class DriverTimeout(DriverError, TimeoutError):
+    """A device did not answer within its bounded time."""
+
+
+class DriverClosedError(DriverError):
+    """A driver was used after ``close()``."""
+
+
+class DriverUnavailable(DriverError, UserInputError):
+    """An optional driver's SDK is not installed (``pip install onboard[extra]``)."""
+
+
+class SafetyStop(DriverError):
+    """A safety condition (bump, cliff, wheel drop, mode drop) stopped the motors."""
