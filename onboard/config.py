@@ -138,7 +138,8 @@ class VisionConfig:
 
     sift: SiftConfig = section(SiftConfig)
     ratio: float = spec(0.8, lo=0.1, hi=1.0, doc="Lowe's ratio test")
-    ransac_method: Literal["magsac", "ransac"] = spec("magsac")
+    ransac_method: Literal["accurate", "magsac", "ransac"] = spec(
+        "accurate", doc="USAC_ACCURATE (LO, GC-RANSAC), USAC_MAGSAC or classic RANSAC")
     ransac_threshold_px: float = spec(1.5, lo=0.05, hi=20.0, doc="symmetric epipolar distance, px")
     ransac_confidence: float = spec(0.999, lo=0.5, hi=0.999999)
     ransac_max_iters: int = spec(2000, lo=10, hi=1000000)

@@ -97,6 +97,10 @@ class CameraModel:
     def K(self) -> FloatArray:
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
+    def canonical_matrix(self) -> FloatArray:
+        """M with pixel ~ M x for a canonical ray x (ignoring distortion): M = K R_tilt^T."""
+        return self.K @ self._r_tilt.T
+
     @property
     def has_distortion(self) -> bool:
         return any(abs(d) > 0.0 for d in self.distortion)

@@ -1,0 +1,140 @@
+"""SIFT features (paper IV-A) and ratio-test matching (paper IV-B.2).
+
+OpenCV's SIFT descriptors are integers 0..255 stored as float32; we keep them as uint8
+(lossless, 4x smaller). Nearest neighbours are exact L2 by BLAS (``|q|^2 + |t|^2 - 2 q.t``),
+which :func:`knn2` provides for two-view matching and for the small-map DB index alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.config import SiftConfig
+from onboard.errors import InputFileError
+
+#: frames smaller than this on either side cannot hold a SIFT keypoint and give zero features
+MIN_FRAME_SIDE = 16
+
+
+@dataclass(frozen=True)
+class Features:
+    """Keypoints of one image: pixel positions, scale, orientation and uint8 descriptors."""
+
+    xy: NDArray[np.float32]  # (N, 2) pixel coordinates
+    scale: NDArray[np.float32]  # (N,) keypoint diameter, px
+    orientation: NDArray[np.float32]  # (N,) degrees
+    descriptors: NDArray[np.uint8]  # (N, 128)
+
+    def __len__(self) -> int:
+        return int(self.xy.shape[0])
+
+    @classmethod
+    def empty(cls) -> Features:
+        return cls(np.zeros((0, 2), np.float32), np.zeros(0, np.float32), np.zeros(0, np.float32),
+                   np.zeros((0, 128), np.uint8))
+
+    def subset(self, index: NDArray[np.intp]) -> Features:
+        return Features(self.xy[index], self.scale[index], self.orientation[index], self.descriptors[index])
+
+
+class FeatureExtractor:
+    """OpenCV SIFT with the configured settings; one instance per thread."""
+
+    def __init__(self, sift: SiftConfig | None = None) -> None:
+        s = sift or SiftConfig()
+        self._sift = cv2.SIFT_create(nfeatures=s.n_features, nOctaveLayers=s.n_octave_layers,
+                                     contrastThreshold=s.contrast_threshold, edgeThreshold=s.edge_threshold,
+                                     sigma=s.sigma)
+
+    def extract(self, image: NDArray[np.uint8]) -> Features:
+        """Detect and describe; black, blank or tiny frames give zero features, never an exception."""
+        if image is None or image.size == 0 or min(image.shape[:2]) < MIN_FRAME_SIDE:
+            return Features.empty()
+        grey = image if image.ndim == 2 else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        if grey.dtype != np.uint8:
+            grey = cv2.normalize(grey, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
+        keypoints, desc = self._sift.detectAndCompute(grey, None)
+        if desc is None or len(keypoints) == 0:
+            return Features.empty()
+        xy = np.array([k.pt for k in keypoints], dtype=np.float32)
+        scale = np.array([k.size for k in keypoints], dtype=np.float32)
+        angle = np.array([k.angle for k in keypoints], dtype=np.float32)
+        return Features(xy, scale, angle, np.clip(np.rint(desc), 0, 255).astype(np.uint8))
+
+
+def read_image(path: str | Path) -> NDArray[np.uint8]:
+    """Read an image file as grey uint8; a missing or unreadable file is an InputFileError."""
+    p = Path(path)
+    if not p.is_file():
+        raise InputFileError(f"{p}: no such image file")
+    image = cv2.imread(str(p), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise InputFileError(f"{p}: not an image OpenCV can read")
+    return image
+
+
+def squared_norms(descriptors: NDArray[np.uint8]) -> NDArray[np.float32]:
+    """|d|^2 of each row, float32 (cached by indexes that search the same set many times)."""
+    d = descriptors.astype(np.float32)
+    return np.einsum("ij,ij->i", d, d)
+
+
+def knn2(query: NDArray[np.uint8], train: NDArray[np.uint8],
+         train_sq: NDArray[np.float32] | None = None) -> tuple[NDArray[np.intp], NDArray[np.float32]]:
+    """Exact 2 nearest neighbours by L2, via one sgemm.
+
+    Returns ``(index, dist2)`` of shape (Q, 2): nearest and second nearest train rows and their
+    squared distances. With fewer than 2 train rows the missing neighbour has index -1 and
+    distance +inf, so a ratio test on it passes only on its own merit (see :func:`ratio_test`).
+    """
+    q = query.astype(np.float32)
+    nq = len(q)
+    index = np.full((nq, 2), -1, dtype=np.intp)
+    dist2 = np.full((nq, 2), np.inf, dtype=np.float32)
+    if nq == 0 or len(train) == 0:
+        return index, dist2
+    t = train.astype(np.float32)
+    tsq = squared_norms(train) if train_sq is None else train_sq
+    d2 = tsq[None, :] - 2.0 * (q @ t.T)  # + |q|^2 added below, only to the two kept columns
+    k = min(2, len(t))
+    part = np.argpartition(d2, k - 1, axis=1)[:, :k] if len(t) > k else np.tile(np.arange(k), (nq, 1))
+    rows = np.arange(nq)[:, None]
+    vals = d2[rows, part]
+    order = np.argsort(vals, axis=1)
+    part = part[rows, order]
+    vals = vals[rows, order] + np.einsum("ij,ij->i", q, q)[:, None]
+    index[:, :k] = part
+    dist2[:, :k] = np.maximum(vals, 0.0)
+    return index, dist2
+
+
+def ratio_test(dist2: NDArray[np.float32], ratio: float) -> NDArray[np.bool_]:
+    """Lowe's test on squared 2-NN distances: d1 < ratio * d2 (paper IV-B.2, ratio 0.8)."""
+    return dist2[:, 0] < (ratio * ratio) * dist2[:, 1]
+
+
+def match_ratio(a: NDArray[np.uint8], b: NDArray[np.uint8],
+                ratio: float = 0.8) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """Match descriptor sets a -> b with the ratio test; returns index pairs (ia, ib).
+
+    Only mutual matches are kept: when two features of ``a`` pick the same feature of ``b``, the
+    closer one wins, so each feature appears in at most one pair (one-to-one correspondences
+    are what RANSAC expects).
+    """
+    if len(b) < 2 or len(a) == 0:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp)
+    index, dist2 = knn2(a, b)
+    ok = ratio_test(dist2, ratio)
+    ia = np.flatnonzero(ok)
+    ib = index[ia, 0]
+    d = dist2[ia, 0]
+    order = np.lexsort((d, ib))
+    ia, ib = ia[order], ib[order]
+    first = np.ones(len(ib), dtype=bool)
+    first[1:] = ib[1:] != ib[:-1]
+    return ia[first], ib[first]

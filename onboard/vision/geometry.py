@@ -1,0 +1,304 @@
+"""Two-view epipolar geometry (paper III-B and IV-B.1): F or E by RANSAC, inliers, epipoles.
+
+Convention: image *a* is the actual view, *b* the desired one, and every matrix relates them
+as ``x_b^T M x_a = 0``. Then the epipoles are the null spaces the paper writes as
+``F e_a = 0`` (the image of b's camera centre in a) and ``e_b^T F = 0`` (the image of a's centre
+in b).
+
+Two estimators:
+
+* :func:`estimate_essential` (calibrated; what onboard uses on its robots): canonical zero-tilt
+  normalized coordinates in, the 5-point solver inside OpenCV's RANSAC/MAGSAC, the essential
+  matrix E, its decomposition (R, t) with cheirality, hence the *direction* of the desired
+  camera, which the epipole alone cannot give (stage 3 needs front vs back).
+* :func:`estimate_fundamental` (uncalibrated): pixels in, the 7/8-point solver inside RANSAC,
+  F. On the real TUM pairs E was several times more accurate (see the geometry tests and the
+  issue note), so it is only used when the intrinsics are unknown.
+
+Either way the inlier set is re-decided with the paper's criterion, the symmetric epipolar
+distance ``dist(x_b, F x_a)^2 + dist(x_a, F^T x_b)^2 <= 2 eps^2`` (both distances measured in
+pixels of the respective camera), and degenerate input is reported in ``status``, never raised:
+``too_few_matches``, ``ransac_failed``, ``too_few_inliers``, ``no_baseline`` (pure rotation or
+a vanishing baseline: the epipoles are undefined), ``planar`` (uncalibrated F from a plane).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.config import VisionConfig
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+#: minimal correspondences for a fundamental matrix by the eight-point algorithm (paper III-B)
+MIN_MATCHES = 8
+#: |w| of a unit homogeneous epipole below this = at infinity (beyond ~10^6 focal lengths)
+INFINITY_EPS = 1e-6
+#: rounds of (Levenberg-Marquardt polish on the inliers, re-decide the inliers)
+REFINE_ROUNDS = 2
+#: median rotation-compensated parallax (px) below which the baseline counts as vanished
+NO_BASELINE_PX = 0.75
+
+
+@dataclass(frozen=True)
+class RansacParams:
+    """Robust estimation settings (from the ``vision`` config section)."""
+
+    method: str = "accurate"
+    threshold_px: float = 1.5
+    confidence: float = 0.999
+    max_iters: int = 2000
+    min_inliers: int = 20
+
+    @classmethod
+    def from_config(cls, vision: VisionConfig) -> RansacParams:
+        return cls(vision.ransac_method, vision.ransac_threshold_px, vision.ransac_confidence,
+                   vision.ransac_max_iters, vision.min_inliers)
+
+    @property
+    def cv_method(self) -> int:
+        return {"accurate": cv2.USAC_ACCURATE, "magsac": cv2.USAC_MAGSAC}.get(self.method, cv2.RANSAC)
+
+
+@dataclass(frozen=True)
+class TwoView:
+    """Result of a two-view estimate. ``status == "ok"`` only when everything below is usable.
+
+    Coordinates are those given to the estimator: canonical normalized for
+    :func:`estimate_essential`, pixels for :func:`estimate_fundamental`.
+    """
+
+    status: str
+    matches: int
+    inliers: int = 0
+    inlier_mask: BoolArray = field(default_factory=lambda: np.zeros(0, bool))
+    matrix: FloatArray | None = None  # E or F, x_b^T M x_a = 0
+    e_a: FloatArray | None = None  # unit homogeneous epipole in a: M e_a = 0
+    e_b: FloatArray | None = None  # unit homogeneous epipole in b: e_b^T M = 0
+    R: FloatArray | None = None  # calibrated only: x_b = R x_a + t (camera frames)
+    t: FloatArray | None = None  # unit translation
+    parallax_px: float = float("nan")  # median rotation-compensated disparity of the inliers
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def baseline_in_a(self) -> FloatArray | None:
+        """Unit direction of the desired camera's centre in the actual camera frame (-R^T t)."""
+        if self.R is None or self.t is None:
+            return None
+        c = -self.R.T @ self.t
+        return c / np.linalg.norm(c)
+
+
+def epipole_point(e: FloatArray | None) -> tuple[float, float] | None:
+    """Inhomogeneous (u, v) of a homogeneous epipole, or None when it lies at infinity."""
+    if e is None or abs(e[2]) < INFINITY_EPS * max(1e-300, float(np.linalg.norm(e[:2]))):
+        return None
+    return float(e[0] / e[2]), float(e[1] / e[2])
+
+
+def epipoles(m: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Right and left null vectors of a rank-2 matrix: M e_a = 0 and e_b^T M = 0 (unit length)."""
+    u, _, vt = np.linalg.svd(m)
+    e_a, e_b = vt[-1], u[:, -1]
+    return _orient(e_a), _orient(e_b)
+
+
+def _orient(e: FloatArray) -> FloatArray:
+    """Fix the sign ambiguity of a null vector: w >= 0 (or, at infinity, the first nonzero > 0)."""
+    s = e[2] if abs(e[2]) > 1e-12 else (e[0] if abs(e[0]) > 1e-12 else e[1])
+    return e if s >= 0 else -e
+
+
+def symmetric_epipolar_distance(m: FloatArray, xa: FloatArray, xb: FloatArray,
+                                scale_a: float = 1.0, scale_b: float = 1.0) -> FloatArray:
+    """The paper's inlier criterion: dist^2(x_b, M x_a) + dist^2(x_a, M^T x_b), per match.
+
+    Points are (N, 2) inhomogeneous; ``scale_a``/``scale_b`` convert the distances in image a/b
+    into pixels (the focal length when the points are normalized).
+    """
+    ha = np.column_stack((xa, np.ones(len(xa))))
+    hb = np.column_stack((xb, np.ones(len(xb))))
+    lb = ha @ m.T  # epipolar lines in b: M x_a
+    la = hb @ m  # epipolar lines in a: M^T x_b
+    num = np.einsum("ij,ij->i", hb, lb) ** 2
+    db = num / np.maximum(lb[:, 0] ** 2 + lb[:, 1] ** 2, 1e-300) * scale_b**2
+    da = num / np.maximum(la[:, 0] ** 2 + la[:, 1] ** 2, 1e-300) * scale_a**2
+    return np.asarray(da + db, dtype=np.float64)
+
+
+def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], params: RansacParams,
+                       focal_a: float, focal_b: float | None = None) -> TwoView:
+    """E from canonical normalized matches (5-point in RANSAC/MAGSAC), inliers, epipoles, R, t.
+
+    ``focal_a``/``focal_b`` (px) turn the pixel threshold into normalized units and the
+    symmetric distances back into pixels, so the paper's eps stays a pixel quantity for any
+    camera.
+    """
+    xa = np.asarray(xa, np.float64).reshape(-1, 2)
+    xb = np.asarray(xb, np.float64).reshape(-1, 2)
+    n = len(xa)
+    focal_b = focal_a if focal_b is None else focal_b
+    if n < MIN_MATCHES:
+        return TwoView("too_few_matches", n, inlier_mask=np.zeros(n, bool))
+    thr = params.threshold_px / np.sqrt(focal_a * focal_b)
+    try:
+        E, _ = cv2.findEssentialMat(xa, xb, np.eye(3), method=params.cv_method, prob=params.confidence,
+                                    threshold=thr, maxIters=params.max_iters)
+    except cv2.error:
+        E = None
+    if E is None or E.shape[0] < 3 or not np.all(np.isfinite(E)):
+        return TwoView("ransac_failed", n, inlier_mask=np.zeros(n, bool))
+    best: TwoView | None = None
+    for k in range(E.shape[0] // 3):  # the 5-point solver can return several candidates
+        cand = _essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b)
+        if best is None or cand.inliers > best.inliers:
+            best = cand
+    assert best is not None
+    return best
+
+
+def _essential_candidate(E: FloatArray, xa: FloatArray, xb: FloatArray, params: RansacParams,
+                         focal_a: float, focal_b: float) -> TwoView:
+    n = len(xa)
+    d2 = symmetric_epipolar_distance(E, xa, xb, focal_a, focal_b)
+    mask = d2 <= 2.0 * params.threshold_px**2
+    if mask.sum() < 5:
+        return TwoView("too_few_inliers", n, int(mask.sum()), mask, E)
+    _, R, t, _ = cv2.recoverPose(E, xa[mask], xb[mask], np.eye(3))
+    for _ in range(REFINE_ROUNDS):  # polish on the inliers, then re-decide them
+        R, t = refine_pose(R, t.ravel(), xa[mask], xb[mask], np.sqrt(focal_a * focal_b))
+        E = skew(t) @ R
+        mask = symmetric_epipolar_distance(E, xa, xb, focal_a, focal_b) <= 2.0 * params.threshold_px**2
+        if mask.sum() < 5:
+            return TwoView("too_few_inliers", n, int(mask.sum()), mask, E)
+    _, R, t, pose_mask = cv2.recoverPose(E, xa[mask], xb[mask], np.eye(3))
+    front = np.zeros(n, bool)
+    front[np.flatnonzero(mask)] = pose_mask.ravel() > 0
+    mask = front
+    inliers = int(mask.sum())
+    e_a, e_b = epipoles(E)
+    t = t.ravel() / max(np.linalg.norm(t), 1e-300)
+    parallax = _parallax_px(R, xa[mask], xb[mask], focal_a)
+    status = "ok"
+    if inliers < params.min_inliers:
+        status = "too_few_inliers"
+    elif not parallax > NO_BASELINE_PX:
+        status = "no_baseline"
+    return TwoView(status, n, inliers, mask, E, e_a, e_b, R, t, parallax)
+
+
+def _parallax_px(R: FloatArray, xa: FloatArray, xb: FloatArray, focal: float) -> float:
+    """Median image distance between x_b and x_a rotated into b (rotation-compensated flow)."""
+    if len(xa) == 0:
+        return float("nan")
+    ra = np.column_stack((xa, np.ones(len(xa)))) @ R.T
+    ok = ra[:, 2] > 1e-9
+    if not ok.any():
+        return float("nan")
+    pa = ra[ok, :2] / ra[ok, 2:3]
+    return float(np.median(np.linalg.norm(pa - xb[ok], axis=1)) * focal)
+
+
+def estimate_fundamental(pa: NDArray[np.floating], pb: NDArray[np.floating], params: RansacParams) -> TwoView:
+    """F from pixel matches (uncalibrated), inliers by symmetric epipolar distance, epipoles.
+
+    A scene explained by one homography (a plane, or a pure rotation) makes F ambiguous; that is
+    reported as ``planar``.
+    """
+    pa = np.asarray(pa, np.float64).reshape(-1, 2)
+    pb = np.asarray(pb, np.float64).reshape(-1, 2)
+    n = len(pa)
+    if n < MIN_MATCHES:
+        return TwoView("too_few_matches", n, inlier_mask=np.zeros(n, bool))
+    try:
+        F, _ = cv2.findFundamentalMat(pa, pb, params.cv_method, params.threshold_px, params.confidence,
+                                      params.max_iters)
+    except cv2.error:
+        F = None
+    if F is None or F.shape != (3, 3) or not np.all(np.isfinite(F)):
+        return TwoView("ransac_failed", n, inlier_mask=np.zeros(n, bool))
+    F = F / np.linalg.norm(F)
+    mask = symmetric_epipolar_distance(F, pa, pb) <= 2.0 * params.threshold_px**2
+    inliers = int(mask.sum())
+    e_a, e_b = epipoles(F)
+    status = "ok"
+    if inliers < params.min_inliers:
+        status = "too_few_inliers"
+    else:
+        H, hmask = cv2.findHomography(pa[mask], pb[mask], cv2.RANSAC, params.threshold_px)
+        if H is not None and hmask is not None and hmask.sum() >= 0.9 * inliers:
+            status = "planar"
+    return TwoView(status, n, inliers, mask, F, e_a, e_b)
+
+
+def fundamental_from_essential(E: FloatArray, m_a: FloatArray, m_b: FloatArray) -> FloatArray:
+    """Pixel F = M_b^-T E M_a^-1 for cameras whose canonical ray x maps to pixel M x.
+
+    For an untilted, undistorted camera M = K, giving the textbook F = K_b^-T E K_a^-1; with a
+    tilt M = K R_tilt^T (see :meth:`CameraModel.canonical_matrix`).
+    """
+    F = np.linalg.inv(m_b).T @ E @ np.linalg.inv(m_a)
+    return np.asarray(F / np.linalg.norm(F), dtype=np.float64)
+
+
+def skew(t: FloatArray) -> FloatArray:
+    """The skew-symmetric matrix [t]x of the paper's F = K^-T [T]x R K^-1."""
+    return np.array([[0.0, -t[2], t[1]], [t[2], 0.0, -t[0]], [-t[1], t[0], 0.0]])
+
+
+def sampson_residuals(E: FloatArray, xa: FloatArray, xb: FloatArray) -> FloatArray:
+    """First-order geometric error of each match under ``x_b^T E x_a = 0`` (signed)."""
+    ha = np.column_stack((xa, np.ones(len(xa))))
+    hb = np.column_stack((xb, np.ones(len(xb))))
+    ex, etx = ha @ E.T, hb @ E
+    den = ex[:, 0] ** 2 + ex[:, 1] ** 2 + etx[:, 0] ** 2 + etx[:, 1] ** 2
+    return np.asarray(np.einsum("ij,ij->i", hb, ex) / np.sqrt(np.maximum(den, 1e-300)), dtype=np.float64)
+
+
+def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, focal: float,
+                iterations: int = 10) -> tuple[FloatArray, FloatArray]:
+    """Levenberg-Marquardt on the Sampson error over the 5 degrees of freedom of E = [t]x R.
+
+    RANSAC's minimal-sample model fits 5 points exactly and the others only roughly; polishing
+    on all inliers is what brings the epipoles to sub-pixel accuracy (measured in the tests).
+    R is updated by a rotation vector, t on its unit sphere by a 2-D tangent step.
+    """
+    t = t / np.linalg.norm(t)
+
+    def update(R: FloatArray, t: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
+        helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        b1 = np.cross(t, helper)
+        b1 /= np.linalg.norm(b1)
+        b2 = np.cross(t, b1)
+        tn = t + p[3] * b1 + p[4] * b2
+        return cv2.Rodrigues(p[:3])[0] @ R, tn / np.linalg.norm(tn)
+
+    r = sampson_residuals(skew(t) @ R, xa, xb) * focal
+    cost, lam, h = float(r @ r), 1e-3, 1e-7
+    for _ in range(iterations):
+        J = np.empty((len(r), 5))
+        for k in range(5):
+            step = np.zeros(5)
+            step[k] = h
+            Rk, tk = update(R, t, step)
+            J[:, k] = (sampson_residuals(skew(tk) @ Rk, xa, xb) * focal - r) / h
+        A, g = J.T @ J, J.T @ r
+        while lam < 1e6:
+            dp = np.asarray(-np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), g), dtype=np.float64)
+            Rn, tn = update(R, t, dp)
+            rn = sampson_residuals(skew(tn) @ Rn, xa, xb) * focal
+            if float(rn @ rn) < cost:
+                R, t, r, cost, lam = Rn, tn, rn, float(rn @ rn), max(lam / 10.0, 1e-9)
+                break
+            lam *= 10.0
+        else:
+            break
+    return R, t
