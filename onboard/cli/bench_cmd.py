@@ -1,0 +1,28 @@
+"""``onboard bench ...``: benchmarks that print JSON (never part of the pass/fail suite).
+
+Each benchmark registers its own sub-subcommand from its module; targets are in DESIGN.md §6.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+
+BENCH_MODULES = (
+    "onboard.cli.bench_render_cmd",
+    "onboard.cli.bench_localize_cmd",
+    "onboard.cli.bench_perception_cmd",
+)
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("bench", help="benchmarks (print JSON with --json)")
+    bsub = p.add_subparsers(dest="bench_command", metavar="BENCHMARK", required=True)
+    for name in BENCH_MODULES:
+        try:
+            module = importlib.import_module(name)
+        except ModuleNotFoundError as err:
+            if err.name == name:
+                continue  # not built yet
+            raise
+        module.register(bsub)
