@@ -1,0 +1,350 @@
+"""Run log: one JSON document per line, written as the run goes, read back for plots.
+
+Line 1 is the header (``"type": "header"``: onboard version, start time, mode, robot, the resolved
+config, clock kind, loop rate). Then one ``"type": "tick"`` record per loop tick: tick number,
+clock time, the controller quantities of the paper (stage, e_au, e_du, Err_pix, phi, the command
+U = [u1, u2, u3], section III-B), the current vertex and match count, odometry x y theta, the
+per-stage wall times and whether the tick overran its period. The last line, if the run ended
+normally or with a reported failure, is ``"type": "end"`` (reason, ok, error, counts, timing).
+
+Every line is flushed when written, so a crash loses at most the line being written; the reader
+drops an incomplete last line and reports it (``RunLog.truncated``). Fields that do not apply to a
+tick (e.g. e_au while mapping) are omitted and read back as None. Non-finite numbers are written
+as null (strict JSON).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any, TextIO
+
+from onboard import __version__
+from onboard.config import Config, config_to_dict
+from onboard.errors import InputFileError, OnboardError
+
+
+@dataclass(frozen=True)
+class TickRecord:
+    """What the application reports for one tick; None = does not apply this tick.
+
+    ``stage`` is the controller state: "1".."4" for the four-stage servo (paper III-B), or a mode
+    state such as "map", "localize", "sweep", "lost". ``u1, u2, u3`` are the command
+    U = [forward speed, robot turn rate, camera pan rate]. ``event`` marks one-off happenings
+    ("keyframe", "waypoint", "replan", "bump").
+    """
+
+    stage: str | None = None
+    e_au: float | None = None
+    e_du: float | None = None
+    Err_pix: float | None = None
+    phi: float | None = None
+    u1: float | None = None
+    u2: float | None = None
+    u3: float | None = None
+    vertex: int | None = None
+    matches: int | None = None
+    x: float | None = None
+    y: float | None = None
+    theta: float | None = None
+    event: str | None = None
+
+
+_RECORD_TYPES: dict[str, type] = {
+    "stage": str, "event": str, "vertex": int, "matches": int,
+}
+
+
+@dataclass(frozen=True)
+class TickEntry:
+    """One tick line: the loop's bookkeeping plus the application's :class:`TickRecord`."""
+
+    n: int
+    t: float
+    dt: float
+    record: TickRecord
+    timings_ms: dict[str, float]
+    tick_ms: float
+    overrun: bool
+
+
+@dataclass(frozen=True)
+class RunHeader:
+    """The first line: what ran, where and when."""
+
+    mode: str
+    clock: str
+    rate_hz: float
+    robot: dict[str, str] = field(default_factory=dict)
+    config: dict[str, Any] = field(default_factory=dict)
+    config_source: str = "<defaults>"
+    start_time: str = ""
+    version: str = __version__
+
+    @classmethod
+    def create(cls, cfg: Config, *, mode: str, simulated: bool) -> RunHeader:
+        """The header for a run of ``cfg`` in ``mode``, stamped now (UTC)."""
+        return cls(
+            mode=mode,
+            clock="sim" if simulated else "real",
+            rate_hz=cfg.control.loop_hz,
+            robot={"kind": cfg.robot.kind, "name": cfg.robot.name},
+            config=config_to_dict(cfg),
+            config_source=cfg.source,
+            start_time=datetime.now(UTC).isoformat(timespec="milliseconds"),
+        )
+
+
+@dataclass(frozen=True)
+class StageSummary:
+    """Wall-time statistics of one loop stage, in milliseconds."""
+
+    count: int
+    mean_ms: float
+    p50_ms: float
+    p99_ms: float
+    max_ms: float
+
+
+@dataclass(frozen=True)
+class RunEnd:
+    """The last line: how the run ended."""
+
+    reason: str
+    ok: bool
+    ticks: int
+    overruns: int
+    duration_s: float
+    error: str | None = None
+    timing: dict[str, StageSummary] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class RunLog:
+    """A run log read back."""
+
+    path: Path
+    header: RunHeader
+    ticks: list[TickEntry]
+    end: RunEnd | None
+    truncated: bool
+
+
+def default_runlog_path(mode: str, env: Mapping[str, str] = os.environ, now: datetime | None = None) -> Path:
+    """``$LOGS_DIRECTORY/run-<UTC time>-<mode>.jsonl`` (systemd's LogsDirectory=), else ``runs/``."""
+    logs = env.get("LOGS_DIRECTORY", "").split(":")[0]
+    stamp = (now or datetime.now(UTC)).strftime("%Y%m%dT%H%M%SZ")
+    return Path(logs or "runs") / f"run-{stamp}-{mode}.jsonl"
+
+
+class RunLogWriter:
+    """Writes a run log line by line, flushing each line. Close is safe twice."""
+
+    def __init__(self, path: str | Path, header: RunHeader) -> None:
+        self.path = Path(path)
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self._file: TextIO | None = self.path.open("w", encoding="utf-8")
+        except OSError as err:
+            raise InputFileError(f"run log {self.path}: cannot create ({err.strerror})") from err
+        self._write({"type": "header", **_plain(header)})
+
+    def write_tick(self, entry: TickEntry) -> None:
+        """Append one tick line."""
+        doc: dict[str, Any] = {"type": "tick", "n": entry.n, "t": entry.t, "dt": entry.dt}
+        doc.update({k: v for k, v in _plain(entry.record).items() if v is not None})
+        doc.update(timings_ms=entry.timings_ms, tick_ms=entry.tick_ms, overrun=entry.overrun)
+        self._write(doc)
+
+    def write_end(self, end: RunEnd) -> None:
+        """Append the end line."""
+        self._write({"type": "end", **_plain(end)})
+
+    @property
+    def closed(self) -> bool:
+        return self._file is None
+
+    def close(self) -> None:
+        """Flush to disk (fsync) and close."""
+        f, self._file = self._file, None
+        if f is None:
+            return
+        try:
+            f.flush()
+            os.fsync(f.fileno())
+        except OSError as err:
+            raise OnboardError(f"run log {self.path}: cannot write ({err.strerror})") from err
+        finally:
+            f.close()
+
+    def _write(self, doc: dict[str, Any]) -> None:
+        if self._file is None:
+            raise OnboardError(f"run log {self.path}: written after close")
+        line = json.dumps(_finite(doc), allow_nan=False, separators=(",", ":"))
+        try:
+            self._file.write(line + "\n")
+            self._file.flush()
+        except OSError as err:
+            raise OnboardError(f"run log {self.path}: cannot write ({err.strerror})") from err
+
+    def __enter__(self) -> RunLogWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_runlog(path: str | Path) -> RunLog:
+    """Read a run log; an incomplete last line is dropped (``truncated``), anything else bad raises.
+
+    Raises :class:`InputFileError` naming the file (and line) when the file is missing, empty,
+    does not start with a header, or has a garbled line before the last.
+    """
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError as err:
+        raise InputFileError(f"run log {p}: no such file") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise InputFileError(f"run log {p}: cannot read ({err})") from err
+    lines = text.splitlines()
+    docs: list[tuple[int, dict[str, Any]]] = []
+    truncated = False
+    for i, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            doc = json.loads(line)
+            if not isinstance(doc, dict):
+                raise ValueError("not an object")
+        except ValueError as err:
+            if i == len(lines):
+                truncated = True  # the line a crash interrupted
+                break
+            raise InputFileError(f"run log {p}:{i}: not a JSON record ({err})") from err
+        docs.append((i, doc))
+    if not docs or docs[0][1].get("type") != "header":
+        raise InputFileError(f"run log {p}: line 1 is not a run log header (is this an onboard run log?)")
+    header = _parse_header(p, *docs[0])
+    ticks: list[TickEntry] = []
+    end: RunEnd | None = None
+    for i, doc in docs[1:]:
+        kind = doc.get("type")
+        if kind == "tick":
+            ticks.append(_parse_tick(p, i, doc))
+        elif kind == "end":
+            end = _parse_end(p, i, doc)
+    return RunLog(path=p, header=header, ticks=ticks, end=end, truncated=truncated)
+
+
+# helpers -------------------------------------------------------------------------------------------
+
+
+def _plain(obj: Any) -> Any:
+    """Dataclasses -> dicts (recursively), keeping field order."""
+    if hasattr(obj, "__dataclass_fields__"):
+        return {f.name: _plain(getattr(obj, f.name)) for f in fields(obj)}
+    if isinstance(obj, dict):
+        return {k: _plain(v) for k, v in obj.items()}
+    return obj
+
+
+def _finite(obj: Any) -> Any:
+    """NaN/inf -> None, numpy scalars -> Python numbers, tuples -> lists (strict JSON)."""
+    if isinstance(obj, dict):
+        return {str(k): _finite(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_finite(v) for v in obj]
+    if isinstance(obj, bool) or obj is None or isinstance(obj, str):
+        return obj
+    if isinstance(obj, int):
+        return int(obj)
+    item = getattr(obj, "item", None)
+    if item is not None:
+        obj = item()
+    if isinstance(obj, float):
+        return obj if math.isfinite(obj) else None
+    return obj
+
+
+def _bad(p: Path, i: int, key: str, value: Any, want: str) -> InputFileError:
+    return InputFileError(f"run log {p}:{i}: '{key}' should be {want}, got {value!r}")
+
+
+def _num(p: Path, i: int, doc: dict[str, Any], key: str) -> float:
+    value = doc.get(key)
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise _bad(p, i, key, value, "a number")
+    return float(value)
+
+
+def _parse_header(p: Path, i: int, doc: dict[str, Any]) -> RunHeader:
+    for key in ("mode", "clock"):
+        if not isinstance(doc.get(key), str):
+            raise _bad(p, i, key, doc.get(key), "a string")
+    for key in ("robot", "config"):
+        if not isinstance(doc.get(key, {}), dict):
+            raise _bad(p, i, key, doc.get(key), "an object")
+    return RunHeader(
+        mode=doc["mode"], clock=doc["clock"], rate_hz=_num(p, i, doc, "rate_hz"),
+        robot=dict(doc.get("robot", {})), config=dict(doc.get("config", {})),
+        config_source=str(doc.get("config_source", "")), start_time=str(doc.get("start_time", "")),
+        version=str(doc.get("version", "")),
+    )
+
+
+def _parse_tick(p: Path, i: int, doc: dict[str, Any]) -> TickEntry:
+    rec: dict[str, Any] = {}
+    for f in fields(TickRecord):
+        value = doc.get(f.name)
+        want = _RECORD_TYPES.get(f.name, float)
+        if value is None:
+            rec[f.name] = None
+        elif want is str:
+            if not isinstance(value, str):
+                raise _bad(p, i, f.name, value, "a string")
+            rec[f.name] = value
+        elif want is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise _bad(p, i, f.name, value, "a whole number")
+            rec[f.name] = value
+        else:
+            rec[f.name] = _num(p, i, doc, f.name)
+    n = doc.get("n")
+    if isinstance(n, bool) or not isinstance(n, int):
+        raise _bad(p, i, "n", n, "a whole number")
+    timings = doc.get("timings_ms", {})
+    if not isinstance(timings, dict):
+        raise _bad(p, i, "timings_ms", timings, "an object")
+    return TickEntry(
+        n=n, t=_num(p, i, doc, "t"), dt=_num(p, i, doc, "dt"), record=TickRecord(**rec),
+        timings_ms={str(k): _num(p, i, timings, str(k)) for k in timings},
+        tick_ms=_num(p, i, doc, "tick_ms"), overrun=bool(doc.get("overrun", False)),
+    )
+
+
+def _parse_end(p: Path, i: int, doc: dict[str, Any]) -> RunEnd:
+    timing: dict[str, StageSummary] = {}
+    raw = doc.get("timing", {})
+    if not isinstance(raw, dict):
+        raise _bad(p, i, "timing", raw, "an object")
+    for name, s in raw.items():
+        if not isinstance(s, dict):
+            raise _bad(p, i, f"timing.{name}", s, "an object")
+        timing[name] = StageSummary(
+            count=int(_num(p, i, s, "count")), mean_ms=_num(p, i, s, "mean_ms"),
+            p50_ms=_num(p, i, s, "p50_ms"), p99_ms=_num(p, i, s, "p99_ms"),
+            max_ms=_num(p, i, s, "max_ms"),
+        )
+    error = doc.get("error")
+    return RunEnd(
+        reason=str(doc.get("reason", "")), ok=bool(doc.get("ok", False)),
+        ticks=int(_num(p, i, doc, "ticks")), overruns=int(_num(p, i, doc, "overruns")),
+        duration_s=_num(p, i, doc, "duration_s"), error=None if error is None else str(error),
+        timing=timing,
+    )
