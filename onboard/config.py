@@ -10,6 +10,7 @@ parsed as YAML scalars and validated exactly like file values.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import types
@@ -310,6 +311,9 @@ def _coerce(tp: Any, value: Any, f: dataclasses.Field[Any], key: str, name: str)
 
 
 def _number(tp: type, value: Any, f: dataclasses.Field[Any], key: str, name: str) -> Any:
+    if tp is float and isinstance(value, str):  # YAML 1.1 reads "2e-3" as a string
+        with contextlib.suppress(ValueError):
+            value = float(value)
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(f"{name}: {key}: expected a number, got {value!r}")
     if tp is int:

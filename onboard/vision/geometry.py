@@ -24,7 +24,7 @@ a vanishing baseline: the epipoles are undefined), ``planar`` (uncalibrated F fr
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
@@ -41,8 +41,6 @@ MIN_MATCHES = 8
 INFINITY_EPS = 1e-6
 #: rounds of (Levenberg-Marquardt polish on the inliers, re-decide the inliers)
 REFINE_ROUNDS = 2
-#: median rotation-compensated parallax (px) below which the baseline counts as vanished
-NO_BASELINE_PX = 0.75
 
 
 @dataclass(frozen=True)
@@ -82,7 +80,7 @@ class TwoView:
     e_b: FloatArray | None = None  # unit homogeneous epipole in b: e_b^T M = 0
     R: FloatArray | None = None  # calibrated only: x_b = R x_a + t (camera frames)
     t: FloatArray | None = None  # unit translation
-    parallax_px: float = float("nan")  # median rotation-compensated disparity of the inliers
+    parallax_px: float = float("nan")  # median residual of the inliers under the best pure rotation, px
 
     @property
     def ok(self) -> bool:
@@ -144,6 +142,9 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
     """
     xa = np.asarray(xa, np.float64).reshape(-1, 2)
     xb = np.asarray(xb, np.float64).reshape(-1, 2)
+    finite = np.asarray(np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1), dtype=bool)
+    if not finite.all():  # e.g. rays behind a level camera: never inliers
+        return _expand(estimate_essential(xa[finite], xb[finite], params, focal_a, focal_b), finite)
     n = len(xa)
     focal_b = focal_a if focal_b is None else focal_b
     if n < MIN_MATCHES:
@@ -155,14 +156,15 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
     except cv2.error:
         E = None
     if E is None or E.shape[0] < 3 or not np.all(np.isfinite(E)):
-        return TwoView("ransac_failed", n, inlier_mask=np.zeros(n, bool))
+        return _with_baseline_check(TwoView("ransac_failed", n, inlier_mask=np.zeros(n, bool)), xa, xb, params,
+                                    np.sqrt(focal_a * focal_b))
     best: TwoView | None = None
     for k in range(E.shape[0] // 3):  # the 5-point solver can return several candidates
         cand = _essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b)
         if best is None or cand.inliers > best.inliers:
             best = cand
     assert best is not None
-    return best
+    return _with_baseline_check(best, xa, xb, params, np.sqrt(focal_a * focal_b))
 
 
 def _essential_candidate(E: FloatArray, xa: FloatArray, xb: FloatArray, params: RansacParams,
@@ -186,25 +188,62 @@ def _essential_candidate(E: FloatArray, xa: FloatArray, xb: FloatArray, params: 
     inliers = int(mask.sum())
     e_a, e_b = epipoles(E)
     t = t.ravel() / max(np.linalg.norm(t), 1e-300)
-    parallax = _parallax_px(R, xa[mask], xb[mask], focal_a)
-    status = "ok"
-    if inliers < params.min_inliers:
-        status = "too_few_inliers"
-    elif not parallax > NO_BASELINE_PX:
-        status = "no_baseline"
-    return TwoView(status, n, inliers, mask, E, e_a, e_b, R, t, parallax)
+    status = "ok" if inliers >= params.min_inliers else "too_few_inliers"
+    return TwoView(status, n, inliers, mask, E, e_a, e_b, R, t)
 
 
-def _parallax_px(R: FloatArray, xa: FloatArray, xb: FloatArray, focal: float) -> float:
-    """Median image distance between x_b and x_a rotated into b (rotation-compensated flow)."""
-    if len(xa) == 0:
-        return float("nan")
+def _expand(tv: TwoView, kept: BoolArray) -> TwoView:
+    """Map a result computed on the ``kept`` subset back onto all matches."""
+    mask = np.zeros(len(kept), bool)
+    if len(tv.inlier_mask):
+        mask[np.flatnonzero(kept)] = tv.inlier_mask
+    return replace(tv, matches=len(kept), inlier_mask=mask)
+
+
+def fit_rotation(xa: FloatArray, xb: FloatArray) -> FloatArray:
+    """Least-squares rotation R with rays x_b ~ R x_a (Kabsch on unit rays)."""
+    ra = np.column_stack((xa, np.ones(len(xa))))
+    rb = np.column_stack((xb, np.ones(len(xb))))
+    ra /= np.linalg.norm(ra, axis=1, keepdims=True)
+    rb /= np.linalg.norm(rb, axis=1, keepdims=True)
+    u, _, vt = np.linalg.svd(rb.T @ ra)
+    d = np.sign(np.linalg.det(u @ vt))
+    return np.asarray(u @ np.diag([1.0, 1.0, d]) @ vt, dtype=np.float64)
+
+
+def rotation_residuals_px(R: FloatArray, xa: FloatArray, xb: FloatArray, focal: float) -> FloatArray:
+    """Image distance between x_b and x_a rotated by R (rotation-compensated flow), in px."""
     ra = np.column_stack((xa, np.ones(len(xa)))) @ R.T
+    out = np.full(len(xa), np.inf)
     ok = ra[:, 2] > 1e-9
-    if not ok.any():
-        return float("nan")
-    pa = ra[ok, :2] / ra[ok, 2:3]
-    return float(np.median(np.linalg.norm(pa - xb[ok], axis=1)) * focal)
+    out[ok] = np.linalg.norm(ra[ok, :2] / ra[ok, 2:3] - xb[ok], axis=1) * focal
+    return out
+
+
+def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: RansacParams,
+                         focal: float) -> TwoView:
+    """Mark ``no_baseline`` when a pure rotation explains the matches as well as E does.
+
+    Without translation E = [t]x R is undefined (any t fits), and so are the epipoles. The test
+    fits a rotation to the E inliers (or to all matches when E failed), refits on the points it
+    explains, and reports the median residual as ``parallax_px``.
+    """
+    use = tv.inlier_mask if tv.inliers >= 5 else np.ones(len(xa), bool)
+    if use.sum() < 3:
+        return tv
+    R = fit_rotation(xa[use], xb[use])
+    for _ in range(2):  # refit on what the rotation explains (robust to a few outliers)
+        near = rotation_residuals_px(R, xa, xb, focal) <= 2.0 * params.threshold_px
+        if near.sum() < 3:
+            break
+        R = fit_rotation(xa[near], xb[near])
+    res = rotation_residuals_px(R, xa, xb, focal)
+    explained = int((res <= 2.0 * params.threshold_px).sum())
+    parallax = float(np.median(res[use]))
+    status = tv.status
+    if explained >= max(params.min_inliers, int(0.9 * tv.inliers)) and tv.status != "too_few_matches":
+        status = "no_baseline"
+    return replace(tv, status=status, parallax_px=parallax)
 
 
 def estimate_fundamental(pa: NDArray[np.floating], pb: NDArray[np.floating], params: RansacParams) -> TwoView:
@@ -215,6 +254,9 @@ def estimate_fundamental(pa: NDArray[np.floating], pb: NDArray[np.floating], par
     """
     pa = np.asarray(pa, np.float64).reshape(-1, 2)
     pb = np.asarray(pb, np.float64).reshape(-1, 2)
+    finite = np.asarray(np.isfinite(pa).all(axis=1) & np.isfinite(pb).all(axis=1), dtype=bool)
+    if not finite.all():
+        return _expand(estimate_fundamental(pa[finite], pb[finite], params), finite)
     n = len(pa)
     if n < MIN_MATCHES:
         return TwoView("too_few_matches", n, inlier_mask=np.zeros(n, bool))

@@ -1,0 +1,5 @@
+"""``python -m onboard``: the same as the ``onboard`` command."""
+
+from onboard.cli import run
+
+run()
