@@ -1,0 +1,133 @@
+"""Renderer benchmark: speed on one core, SIFT features per frame, and how distinctive places are.
+
+* speed: frames along the corridor loop (heading along the route, the camera panning), median
+  over ``frames`` renders, with and without noise + blur; plus the one-off texture build time.
+* features: OpenCV SIFT (the project's settings) on ``frames`` views from random free poses.
+* distinctiveness: ``views`` random reference views, each with a nearby view (0.15 m and 8
+  degrees away). Ratio-test matches are counted between every reference and every nearby view;
+  pairs whose visible surfaces share no 20 cm cell are *different places* (ground truth from
+  :func:`onboard.sim.render.surface`). A distinctive world has many matches for the same place,
+  few for different places, and recognises each nearby view's own reference by match count.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.config import MountConfig
+from onboard.sim.pose import CameraPose, camera_pose
+from onboard.sim.render import render, surface
+from onboard.sim.textures import world_atlas
+from onboard.sim.world import World, default_world
+from onboard.vision.camera import CameraModel
+from onboard.vision.features import FeatureExtractor, match_ratio
+
+#: robot footprint radius used for random poses, m
+ROBOT_RADIUS_M = 0.2
+#: size of the surface cells that decide whether two views see the same place, m
+CELL_M = 0.2
+#: ratio-test matches from which a pair would pass the default vision.min_inliers
+MATCH_THRESHOLD = 20
+#: a plausible webcam: slight optics blur and sensor noise (features and distinctiveness use it)
+WEBCAM_NOISE, WEBCAM_BLUR = 2.0, 0.7
+
+
+def run(frames: int = 200, views: int = 30, seed: int = 0, width: int = 320, height: int = 240,
+        fx: float = 300.0, mount: MountConfig | None = None) -> dict[str, Any]:
+    """Run the benchmark on one core; returns a JSON-ready dict."""
+    cv2.setNumThreads(1)
+    mount = mount or MountConfig(height_m=0.3, tilt_deg=0.0)
+    world = default_world(seed)
+    camera = CameraModel(fx, fx, width / 2, height / 2, width=width, height=height,
+                         tilt_rad=math.radians(mount.tilt_deg), height_m=mount.height_m)
+    t0 = time.perf_counter()
+    world_atlas(world)
+    build_s = time.perf_counter() - t0
+    route = _route_poses(world, mount, frames)
+    rng = np.random.default_rng(seed)
+    plain = _timings(lambda p: render(world, camera, p), route)
+    effects = _timings(lambda p: _webcam(world, camera, p, rng), route)
+    extractor = FeatureExtractor()
+    counts = np.array([len(extractor.extract(_webcam(world, camera, camera_pose(*world.random_free_pose(
+        rng, ROBOT_RADIUS_M), mount), rng))) for _ in range(frames)])
+    return {
+        "world": world.name, "seed": seed, "camera": {"width": width, "height": height, "fx": fx,
+                                                      "height_m": mount.height_m, "tilt_deg": mount.tilt_deg},
+        "threads": 1, "texture_build_s": round(build_s, 3),
+        "frames": frames,
+        "fps": round(1000.0 / plain["p50"], 1), "ms": plain,
+        "webcam": {"noise": WEBCAM_NOISE, "blur": WEBCAM_BLUR},
+        "fps_webcam": round(1000.0 / effects["p50"], 1), "ms_webcam": effects,
+        "sift_features_per_frame": _stats(counts.astype(np.float64)) | {"min": int(counts.min())},
+        "distinctiveness": distinctiveness(world, camera, mount, views, rng, extractor),
+    }
+
+
+def distinctiveness(world: World, camera: CameraModel, mount: MountConfig, views: int,
+                    rng: np.random.Generator, extractor: FeatureExtractor) -> dict[str, Any]:
+    """Ratio-test matches for the same place vs different places (see the module docstring)."""
+    refs, nears, cells = [], [], []
+    for _ in range(views):
+        x, y, th = world.random_free_pose(rng, ROBOT_RADIUS_M + 0.2)
+        a = rng.uniform(-math.pi, math.pi)
+        near = (x + 0.15 * math.cos(a), y + 0.15 * math.sin(a), th + math.radians(rng.choice([-8.0, 8.0])))
+        pose = camera_pose(x, y, th, mount)
+        refs.append(extractor.extract(_webcam(world, camera, pose, rng)).descriptors)
+        nears.append(extractor.extract(_webcam(world, camera, camera_pose(*near, mount), rng)).descriptors)
+        cells.append(_cells(world, camera, pose))
+    matches = np.array([[len(match_ratio(n, r)[0]) for r in refs] for n in nears])
+    shared = np.array([[len(ci & cj) for cj in cells] for ci in cells])
+    same = np.diag(matches).astype(np.float64)
+    different = matches[(shared == 0)].astype(np.float64)
+    return {
+        "views": views,
+        "same_place_matches": _stats(same),
+        "different_place_matches": _stats(different) | {"max": int(different.max()) if len(different) else 0},
+        "different_pairs": len(different),
+        "different_pairs_over_threshold": int((different >= MATCH_THRESHOLD).sum()),
+        "match_threshold": MATCH_THRESHOLD,
+        "top1_recognition": float(np.mean(np.argmax(matches, axis=1) == np.arange(views))),
+    }
+
+
+def _webcam(world: World, camera: CameraModel, pose: CameraPose, rng: np.random.Generator) -> NDArray[np.uint8]:
+    return render(world, camera, pose, noise=WEBCAM_NOISE, blur=WEBCAM_BLUR, rng=rng)
+
+
+def _cells(world: World, camera: CameraModel, pose: CameraPose) -> set[tuple[int, int, int]]:
+    s = surface(world, camera, pose)
+    pts = s.points[::4, ::4][np.isfinite(s.distance[::4, ::4])]
+    return {tuple(c) for c in np.floor(pts / CELL_M).astype(int).tolist()}
+
+
+def _route_poses(world: World, mount: MountConfig, n: int) -> list[CameraPose]:
+    route = world.loop_route(spacing=0.1)
+    poses = []
+    for k in range(n):
+        (x0, y0), (x1, y1) = route[k % (len(route) - 1)], route[k % (len(route) - 1) + 1]
+        phi = math.radians(60.0) * math.sin(k / 15.0)
+        poses.append(camera_pose(x0, y0, math.atan2(y1 - y0, x1 - x0), mount, phi))
+    return poses
+
+
+def _timings(fn: Any, poses: list[CameraPose]) -> dict[str, float]:
+    fn(poses[0])  # warm the per-camera caches
+    ms = []
+    for p in poses:
+        t = time.perf_counter()
+        fn(p)
+        ms.append((time.perf_counter() - t) * 1000.0)
+    a = np.array(ms)
+    return {"p50": round(float(np.median(a)), 3), "p95": round(float(np.percentile(a, 95)), 3)}
+
+
+def _stats(a: NDArray[np.float64]) -> dict[str, float]:
+    if len(a) == 0:
+        return {"median": math.nan, "p10": math.nan, "p90": math.nan}
+    return {"median": float(np.median(a)), "p10": float(np.percentile(a, 10)), "p90": float(np.percentile(a, 90))}

@@ -1,0 +1,396 @@
+"""Seeded procedural textures for the simulated world, packed into one mip-mapped atlas.
+
+Every wall face gets its own non-repetitive picture so that each place looks different
+(perceptual aliasing would break appearance-based localization): painted plaster with smooth
+light variation, framed posters of random shapes, blobs and printed text, notices, stickers,
+scribbles and labels, all drawn with OpenCV from ``numpy.random.default_rng([seed, face])``,
+so the same seed gives the same world on every machine and nothing is downloaded. The floor
+is tiled with random tile shades, stains and scuffs; the ceiling has panels and lights.
+
+Resolution: walls :data:`WALL_TEXELS_PER_M` (at 0.5 m a 320 x 240 camera with fx = 300 sees
+1.7 mm a pixel, so a texel spans about 2.3 pixels), floor and ceiling :data:`FLOOR_TEXELS_PER_M`.
+
+Atlas layout (level-0 texel coordinates, the remap convention: texel (col, row) has its centre
+at integer (col, row)): faces sit in shelves, each with a mirrored border of :data:`PAD`
+texels; floor and ceiling follow; then :data:`MIP_LEVELS` halvings (box filter) are stacked to
+the right of level 0. A continuous level-0 coordinate c maps to level k as
+``origin_k + (c + 0.5) / 2**k - 0.5``.
+"""
+
+from __future__ import annotations
+
+import math
+import string
+from dataclasses import dataclass
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.sim.world import Face, Mark, World
+
+FloatArray = NDArray[np.float64]
+U8 = NDArray[np.uint8]
+
+WALL_TEXELS_PER_M = 256.0
+FLOOR_TEXELS_PER_M = 128.0
+#: number of halvings kept (level 4 = 1/16: a 256 texel/m wall seen from 14 m with fx 300)
+MIP_LEVELS = 4
+#: border around every texture region, in level-0 texels: 2 texels at the coarsest level
+PAD = 2 * 2**MIP_LEVELS
+ATLAS_WIDTH = 8192
+#: wall paint: sharpened noise with blobs about this far apart (m), the detail seen up close
+SPECKLE_CELLS_M = (0.02, 0.008)
+SPECKLE_GAIN = 2.0
+#: mean number of each decoration per square metre of wall
+WALL_ITEMS_PER_M2 = {"sticker": 150.0, "poster": 0.5, "notice": 0.7, "shape": 5.0, "scribble": 2.0,
+                     "label": 1.5}
+#: direction the light comes from (horizontal); faces turned towards it are brighter
+_LIGHT = (0.6, 0.8)
+_ALPHABET = string.ascii_uppercase + string.digits
+_WORDS = ("EXIT", "LAB", "ROOM", "FIRE", "KEEP CLEAR", "NO ENTRY", "OFFICE", "STAIRS", "PRINT",
+          "MEETING", "ROBOTICS", "LIFT", "WC", "KITCHEN", "SERVER", "POST", "LOBBY", "STORE")
+_FONTS = (cv2.FONT_HERSHEY_SIMPLEX, cv2.FONT_HERSHEY_DUPLEX, cv2.FONT_HERSHEY_COMPLEX,
+          cv2.FONT_HERSHEY_TRIPLEX, cv2.FONT_HERSHEY_PLAIN, cv2.FONT_HERSHEY_SCRIPT_SIMPLEX)
+
+
+@dataclass(frozen=True, eq=False)
+class TextureAtlas:
+    """All textures of a world in one uint8 image with its mip levels, and where each one is."""
+
+    image: U8
+    wall_density: float  # texels per metre on walls
+    floor_density: float  # texels per metre on floor and ceiling
+    face_origin: FloatArray  # (F, 2): level-0 (col, row) of the corner s = 0, z = wall top
+    floor_origin: tuple[float, float]  # level-0 (col, row) of the corner (xmin, ymin)
+    ceiling_origin: tuple[float, float]
+    level_origin: FloatArray  # (MIP_LEVELS + 1, 2): (col, row) of each level's top-left
+    level0_shape: tuple[int, int]  # (rows, cols) of level 0
+
+    def level_image(self, level: int) -> U8:
+        """One mip level on its own (a view)."""
+        h, w = self.level0_shape
+        c, r = (int(v) for v in self.level_origin[level])
+        return self.image[r:r + h // 2**level, c:c + w // 2**level]
+
+    def face_image(self, face: int, wall_height: float, length: float) -> U8:
+        """The level-0 texture of one face (a view), rows from the top of the wall down."""
+        c, r = (int(v) for v in self.face_origin[face])
+        return self.image[r:r + _texels(wall_height, self.wall_density),
+                          c:c + _texels(length, self.wall_density)]
+
+
+@lru_cache(maxsize=4)
+def world_atlas(world: World) -> TextureAtlas:
+    """The texture atlas of ``world`` (generated once per process, deterministic by seed)."""
+    return build_atlas(world)
+
+
+def build_atlas(world: World) -> TextureAtlas:
+    """Paint every face, the floor and the ceiling of ``world`` and pack them with mip levels."""
+    dens, fdens = WALL_TEXELS_PER_M, FLOOR_TEXELS_PER_M
+    tex_h = _texels(world.wall_height, dens)
+    marks_by_face: dict[int, list[Mark]] = {}
+    for m in world.marks:
+        marks_by_face.setdefault(m.face, []).append(m)
+    # shelf packing: faces left to right, a new shelf when the row is full
+    placements: list[tuple[int, int]] = []
+    x = y = 0
+    shelf_h = tex_h + 2 * PAD
+    for f in world.faces:
+        w = _texels(f.length, dens) + 2 * PAD
+        if w > ATLAS_WIDTH:
+            raise ValueError(f"face of {f.length:.1f} m is longer than the texture atlas allows")
+        if x + w > ATLAS_WIDTH:
+            x, y = 0, y + shelf_h
+        placements.append((x, y))
+        x += _align(w)
+    y += shelf_h
+    xmin, ymin, xmax, ymax = world.bounds
+    fw, fh = _texels(xmax - xmin, fdens), _texels(ymax - ymin, fdens)
+    if 2 * (fw + 2 * PAD) > ATLAS_WIDTH:
+        raise ValueError("floor plan too large for the texture atlas")
+    floor_xy = (0, y)
+    ceil_xy = (_align(fw + 2 * PAD), y)
+    rows = _align(y + fh + 2 * PAD)
+    level0 = np.zeros((rows, ATLAS_WIDTH), np.uint8)
+    for i, (f, (px, py)) in enumerate(zip(world.faces, placements, strict=True)):
+        rng = np.random.default_rng([world.seed, 1, i])
+        tex = wall_texture(rng, f, tex_h, dens)
+        for m in marks_by_face.get(i, []):
+            paint_mark(tex, m, dens, world.wall_height)
+        _blit(level0, tex, px, py)
+    _blit(level0, floor_texture(np.random.default_rng([world.seed, 2]), fh, fw, fdens), *floor_xy)
+    _blit(level0, ceiling_texture(np.random.default_rng([world.seed, 3]), fh, fw, fdens), *ceil_xy)
+    # mip chain, levels 1.. stacked to the right of level 0
+    atlas = np.zeros((rows, ATLAS_WIDTH + ATLAS_WIDTH // 2), np.uint8)
+    atlas[:, :ATLAS_WIDTH] = level0
+    origins = [(0.0, 0.0)]
+    level, oy = level0, 0
+    for _ in range(MIP_LEVELS):
+        level = cv2.resize(level, (level.shape[1] // 2, level.shape[0] // 2), interpolation=cv2.INTER_AREA)
+        atlas[oy:oy + level.shape[0], ATLAS_WIDTH:ATLAS_WIDTH + level.shape[1]] = level
+        origins.append((float(ATLAS_WIDTH), float(oy)))
+        oy += level.shape[0]
+    face_origin = np.array([(px + PAD, py + PAD) for px, py in placements], dtype=np.float64).reshape(-1, 2)
+    return TextureAtlas(
+        image=atlas, wall_density=dens, floor_density=fdens, face_origin=face_origin,
+        floor_origin=(floor_xy[0] + PAD, floor_xy[1] + PAD), ceiling_origin=(ceil_xy[0] + PAD, ceil_xy[1] + PAD),
+        level_origin=np.array(origins), level0_shape=(rows, ATLAS_WIDTH))
+
+
+# painting -------------------------------------------------------------------------------------------
+
+
+def wall_texture(rng: np.random.Generator, face: Face, rows: int, density: float) -> U8:
+    """A unique wall: speckled plaster and stickers (detail at close range), then posters,
+    notices, shapes, scribbles and labels (detail from afar)."""
+    cols = _texels(face.length, density)
+    d = density
+    base = rng.uniform(120, 200)
+    octaves = sum(_noise(rng, rows, cols, c * d) for c in SPECKLE_CELLS_M)
+    speckle = np.tanh(SPECKLE_GAIN * octaves)
+    busy = 0.6 + 0.4 * np.tanh(_noise(rng, rows, cols, 0.5 * d) + 0.5)  # calmer and busier patches
+    canvas = base + 14.0 * _noise(rng, rows, cols, 0.9 * d) + rng.uniform(12, 22) * busy * speckle
+    img = _to_u8(canvas)
+    n = {k: _count(rng, v * face.length * rows / d) for k, v in WALL_ITEMS_PER_M2.items()}
+    _stickers(rng, img, d, n["sticker"])
+    for _ in range(n["poster"]):
+        _poster(rng, img, d)
+    for _ in range(n["notice"]):
+        _notice(rng, img, d)
+    for _ in range(n["shape"]):
+        _shape(rng, img, d, rng.uniform(0.03, 0.15))
+    for _ in range(n["scribble"]):
+        _scribble(rng, img, d)
+    for _ in range(n["label"]):
+        _label(rng, img, d)
+    grain = 4.0 * _noise(rng, rows, cols, 1.5)
+    shade = 0.82 + 0.18 * (face.normal[0] * _LIGHT[0] + face.normal[1] * _LIGHT[1])
+    return _to_u8((img.astype(np.float32) + grain) * shade)
+
+
+def floor_texture(rng: np.random.Generator, rows: int, cols: int, density: float) -> U8:
+    """Floor tiles of random shades with grout, stains and scuffs (row = +y, col = +x)."""
+    tile = max(1, round(0.5 * density))
+    shades = rng.uniform(80, 140, size=(rows // tile + 1, cols // tile + 1)).astype(np.float32)
+    canvas = cv2.resize(shades, None, fx=tile, fy=tile, interpolation=cv2.INTER_NEAREST)[:rows, :cols]
+    canvas = canvas + 18.0 * _noise(rng, rows, cols, 0.3 * density) + 8.0 * _noise(rng, rows, cols, 2.0)
+    img = _to_u8(canvas)
+    grout = int(rng.uniform(40, 60))
+    for k in range(0, cols, tile):
+        cv2.line(img, (k, 0), (k, rows), grout, 1)
+    for k in range(0, rows, tile):
+        cv2.line(img, (0, k), (cols, k), grout, 1)
+    area = rows * cols / density**2
+    for _ in range(_count(rng, 6.0 * area)):
+        _shape(rng, img, density, rng.uniform(0.02, 0.15), contrast=45.0)
+    for _ in range(_count(rng, 1.0 * area)):
+        _scribble(rng, img, density)
+    return img
+
+
+def ceiling_texture(rng: np.random.Generator, rows: int, cols: int, density: float) -> U8:
+    """Ceiling panels with random lights, vents and stains."""
+    canvas = 190.0 + 10.0 * _noise(rng, rows, cols, 0.5 * density) + 5.0 * _noise(rng, rows, cols, 2.0)
+    img = _to_u8(canvas)
+    panel = max(1, round(0.6 * density))
+    for k in range(0, cols, panel):
+        cv2.line(img, (k, 0), (k, rows), 120, 1)
+    for k in range(0, rows, panel):
+        cv2.line(img, (0, k), (cols, k), 120, 1)
+    for r in range(0, rows - panel, panel):
+        for c in range(0, cols - panel, panel):
+            u = rng.uniform()
+            if u < 0.15:
+                cv2.rectangle(img, (c + 2, r + 2), (c + panel - 2, r + panel - 2), 250, -1)
+            elif u < 0.22:
+                for k in range(c + 4, c + panel - 4, 4):
+                    cv2.line(img, (k, r + 6), (k, r + panel - 6), 90, 1)
+    area = rows * cols / density**2
+    for _ in range(_count(rng, 2.0 * area)):
+        _shape(rng, img, density, rng.uniform(0.03, 0.2), contrast=30.0)
+    return img
+
+
+def paint_mark(tex: U8, mark: Mark, density: float, wall_height: float) -> None:
+    """Paint a :class:`~onboard.sim.world.Mark` into a face texture, area-sampled so that its
+    X-corner sits at (s, z) to a small fraction of a texel."""
+    half = mark.size / 2
+    margin = mark.size / 4
+    c0 = max(0, math.floor((mark.s - half - margin) * density))
+    c1 = min(tex.shape[1], math.ceil((mark.s + half + margin) * density))
+    r0 = max(0, math.floor((wall_height - mark.z - half - margin) * density))
+    r1 = min(tex.shape[0], math.ceil((wall_height - mark.z + half + margin) * density))
+    if c0 >= c1 or r0 >= r1:
+        raise ValueError(f"mark at s={mark.s}, z={mark.z} lies outside its face")
+    cols = np.arange(c0, c1, dtype=np.float64)
+    rows = np.arange(r0, r1, dtype=np.float64)
+    # fraction of each texel right of the corner (a) and above it (b): texel j spans [j, j+1) / density
+    a = np.clip((cols + 1) - mark.s * density, 0.0, 1.0)
+    b = np.clip((wall_height - mark.z) * density - rows, 0.0, 1.0)
+    inside_s = _coverage(cols, (mark.s - half) * density, (mark.s + half) * density)
+    inside_z = _coverage(rows, (wall_height - mark.z - half) * density, (wall_height - mark.z + half) * density)
+    aa, bb = np.meshgrid(a, b)
+    white_share = aa * bb + (1 - aa) * (1 - bb)  # upper right and lower left squares are white
+    checker = 30.0 + 195.0 * white_share
+    inside = np.outer(inside_z, inside_s)
+    tex[r0:r1, c0:c1] = np.clip(np.rint(128.0 * (1 - inside) + checker * inside), 0, 255).astype(np.uint8)
+
+
+# pieces -------------------------------------------------------------------------------------------
+
+
+def _poster(rng: np.random.Generator, img: U8, d: float) -> None:
+    w, h = int(rng.uniform(0.2, 0.8) * d), int(rng.uniform(0.25, 0.9) * d)
+    x, y = _spot(rng, img, w, h)
+    if w < 8 or h < 8:
+        return
+    frame = int(rng.uniform(0.005, 0.03) * d) + 1
+    patch = rng.uniform(60, 200) + 55.0 * _noise(rng, h, w, rng.uniform(0.02, 0.1) * d) \
+        + 25.0 * _noise(rng, h, w, rng.uniform(0.005, 0.015) * d)
+    p = _to_u8(patch)
+    for _ in range(int(rng.integers(4, 14))):
+        _shape(rng, p, d, rng.uniform(0.02, 0.2), contrast=110.0)
+    if rng.uniform() < 0.7:
+        _text(rng, p, d, rng.uniform(0.03, 0.08), _word(rng))
+    cv2.rectangle(p, (0, 0), (w - 1, h - 1), int(rng.choice([25, 235])), frame)
+    target = img[y:y + h, x:x + w]
+    target[...] = p[:target.shape[0], :target.shape[1]]
+
+
+def _notice(rng: np.random.Generator, img: U8, d: float) -> None:
+    w, h = int(rng.uniform(0.12, 0.3) * d), int(rng.uniform(0.15, 0.35) * d)
+    x, y = _spot(rng, img, w, h)
+    paper = int(rng.uniform(200, 250))
+    cv2.rectangle(img, (x, y), (x + w, y + h), paper, -1)
+    line_h = rng.uniform(0.012, 0.03) * d
+    ty = y + 1.5 * line_h
+    while ty < y + h - line_h / 2:
+        n = int(rng.integers(3, 14))
+        text = "".join(rng.choice(list(_ALPHABET + "   "), size=n))
+        _text_at(rng, img, text, x + 0.05 * w, ty, line_h, int(rng.uniform(0, 90)), max_w=0.9 * w)
+        ty += 1.6 * line_h
+
+
+def _shape(rng: np.random.Generator, img: U8, d: float, size_m: float, contrast: float = 90.0) -> None:
+    r = max(2, int(size_m * d / 2))
+    x, y = int(rng.uniform(-r, img.shape[1] + r)), int(rng.uniform(-r, img.shape[0] + r))
+    around = int(img[min(max(y, 0), img.shape[0] - 1), min(max(x, 0), img.shape[1] - 1)])
+    tone = int(np.clip(around + rng.choice([-1, 1]) * rng.uniform(0.4, 1.0) * contrast, 0, 255))
+    fill = -1 if rng.uniform() < 0.75 else max(1, r // 5)
+    kind = rng.integers(0, 5)
+    if kind == 0:
+        cv2.circle(img, (x, y), r, tone, fill, cv2.LINE_AA)
+    elif kind == 1:
+        axes = (r, max(1, int(r * rng.uniform(0.3, 1.0))))
+        cv2.ellipse(img, (x, y), axes, float(rng.uniform(0, 180)), 0, 360, tone, fill, cv2.LINE_AA)
+    elif kind == 2:
+        w2, h2 = r, max(1, int(r * rng.uniform(0.3, 1.5)))
+        cv2.rectangle(img, (x - w2, y - h2), (x + w2, y + h2), tone, fill, cv2.LINE_AA)
+    else:
+        n = int(rng.integers(3, 8))
+        ang = np.sort(rng.uniform(0, 2 * math.pi, n))
+        rad = r * rng.uniform(0.4, 1.0, n)
+        pts = np.column_stack((x + rad * np.cos(ang), y + rad * np.sin(ang))).astype(np.int32)
+        if fill < 0:
+            cv2.fillPoly(img, [pts], tone, cv2.LINE_AA)
+        else:
+            cv2.polylines(img, [pts], True, tone, fill, cv2.LINE_AA)
+
+
+def _stickers(rng: np.random.Generator, img: U8, d: float, n: int) -> None:
+    """``n`` small random triangles and quads (1-5 cm), drawn in a few batches by tone."""
+    if n == 0:
+        return
+    corners = rng.integers(3, 5, size=n)
+    centre = rng.uniform((0, 0), (img.shape[1], img.shape[0]), size=(n, 2))
+    size = np.exp(rng.uniform(math.log(0.01), math.log(0.05), size=n)) * d / 2
+    ang = rng.uniform(0, 2 * math.pi, size=(n, 4))
+    ang.sort(axis=1)
+    rad = size[:, None] * rng.uniform(0.5, 1.0, size=(n, 4))
+    pts = (centre[:, None, :] + rad[..., None] * np.stack((np.cos(ang), np.sin(ang)), axis=-1)).astype(np.int32)
+    tone = rng.integers(0, 6, size=n)
+    for k, value in enumerate((15, 50, 90, 170, 210, 245)):
+        for m in (3, 4):
+            sel = np.flatnonzero((tone == k) & (corners == m))
+            if len(sel):
+                cv2.fillPoly(img, list(pts[sel, :m]), value, cv2.LINE_AA)
+
+
+def _scribble(rng: np.random.Generator, img: U8, d: float) -> None:
+    n = int(rng.integers(3, 10))
+    step = rng.uniform(0.02, 0.12) * d
+    start = np.array([rng.uniform(0, img.shape[1]), rng.uniform(0, img.shape[0])])
+    pts = (start + np.cumsum(rng.normal(0, step, (n, 2)), axis=0)).astype(np.int32)
+    cv2.polylines(img, [pts], False, int(rng.uniform(0, 255)), int(rng.uniform(0.003, 0.015) * d) + 1,
+                  cv2.LINE_AA)
+
+
+def _label(rng: np.random.Generator, img: U8, d: float) -> None:
+    text = _word(rng) if rng.uniform() < 0.5 else "".join(rng.choice(list(_ALPHABET), size=int(rng.integers(2, 6))))
+    x, y = rng.uniform(0, img.shape[1]), rng.uniform(0, img.shape[0])
+    tone = int(rng.choice([20, 60, 230]))
+    _text_at(rng, img, text, x, y, rng.uniform(0.04, 0.15) * d, tone)
+
+
+def _text(rng: np.random.Generator, img: U8, d: float, height_m: float, text: str) -> None:
+    x, y = rng.uniform(0, 0.5 * img.shape[1]), rng.uniform(0.2, 1.0) * img.shape[0]
+    _text_at(rng, img, text, x, y, height_m * d, int(rng.choice([10, 245])))
+
+
+def _text_at(rng: np.random.Generator, img: U8, text: str, x: float, y: float, height_px: float,
+             tone: int, max_w: float | None = None) -> None:
+    font = int(rng.choice(_FONTS))
+    thick = max(1, int(height_px / 9))
+    (tw, th), _ = cv2.getTextSize(text, font, 1.0, thick)
+    scale = height_px / max(th, 1)
+    if max_w is not None and tw > 0 and tw * scale > max_w:
+        scale = max_w / tw
+    cv2.putText(img, text, (int(x), int(y)), font, scale, tone, thick, cv2.LINE_AA)
+
+
+def _word(rng: np.random.Generator) -> str:
+    word = str(rng.choice(_WORDS))
+    return f"{word} {int(rng.integers(1, 400))}" if rng.uniform() < 0.6 else word
+
+
+def _spot(rng: np.random.Generator, img: U8, w: int, h: int) -> tuple[int, int]:
+    return int(rng.uniform(0, max(1, img.shape[1] - w))), int(rng.uniform(0, max(1, img.shape[0] - h)))
+
+
+def _noise(rng: np.random.Generator, rows: int, cols: int, cell_px: float) -> NDArray[np.float32]:
+    """Smooth random field of unit-ish amplitude with features about ``cell_px`` texels apart."""
+    cell = max(1.0, cell_px)
+    small = rng.standard_normal((int(rows / cell) + 3, int(cols / cell) + 3)).astype(np.float32)
+    big = cv2.resize(small, (int(small.shape[1] * cell), int(small.shape[0] * cell)), interpolation=cv2.INTER_CUBIC)
+    return big[:rows, :cols]
+
+
+def _count(rng: np.random.Generator, mean: float) -> int:
+    return int(rng.poisson(mean))
+
+
+def _coverage(starts: NDArray[np.float64], lo: float, hi: float) -> NDArray[np.float64]:
+    """Fraction of each unit texel [j, j+1) inside [lo, hi]."""
+    return np.clip(np.minimum(starts + 1, hi) - np.maximum(starts, lo), 0.0, 1.0)
+
+
+def _texels(metres: float, density: float) -> int:
+    return max(1, math.ceil(metres * density - 1e-9))
+
+
+def _align(n: int) -> int:
+    step = 2**MIP_LEVELS
+    return -(-n // step) * step
+
+
+def _to_u8(a: NDArray[np.floating]) -> U8:
+    return np.clip(np.rint(a), 0, 255).astype(np.uint8)
+
+
+def _blit(dst: U8, tex: U8, x: int, y: int) -> None:
+    """Copy ``tex`` with a mirrored PAD border so that its top-left texel lands at (x+PAD, y+PAD)."""
+    padded = cv2.copyMakeBorder(tex, PAD, PAD, PAD, PAD, cv2.BORDER_REFLECT)
+    dst[y:y + padded.shape[0], x:x + padded.shape[1]] = padded
