@@ -58,6 +58,8 @@ class RobotConfig:
     command_timeout_s: float = spec(0.5, lo=0.05, hi=10.0,
                                     doc="host-side motion watchdog: stop when commands stop coming")
     connect_timeout_s: float = spec(3.0, lo=0.1, hi=60.0)
+    receive_timeout_s: float = spec(1.0, lo=0.05, hi=60.0,
+                                    doc="no valid packet from the base for this long = device lost")
 
 
 @dataclass(frozen=True)
@@ -131,6 +133,8 @@ class KeyframeConfig:
     max_shared_features: int = spec(60, lo=0, hi=100000,
                                     doc="insert when inliers with the last vertex fall to this")
     min_features: int = spec(20, lo=0, hi=100000, doc="frames with fewer features never become vertices")
+    require_link: bool = spec(False, doc="paper rule: only insert frames similar to the last inserted vertex")
+    max_edge_candidates: int = spec(10, lo=1, hi=1000, doc="top-voted vertices verified for edges on insert")
 
 
 @dataclass(frozen=True)
@@ -166,6 +170,11 @@ class ControlConfig:
     settle_ticks: int = spec(3, lo=1, hi=1000, doc="a stage ends when its error stays below threshold this long")
     stage_timeout_s: float = spec(30.0, lo=0.1, hi=3600.0)
     min_matches: int = spec(12, lo=8, hi=10000, doc="fewer matches = view lost: sweep, then relocalize")
+    lost_ticks: int = spec(3, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
+    filter_alpha: float = spec(1.0, lo=0.01, hi=1.0, doc="EMA weight of each new error sample; 1 = no filter")
+    err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")
+    hold_camera_stage1: bool = spec(True, doc="stage 1 pans against the turn so the view stays (paper: false)")
+    align_robot: bool = spec(True, doc="run stage 4 (turn the robot to the camera heading) at the goal")
     stall_timeout_s: float = spec(1.0, lo=0.05, hi=60.0, doc="loop watchdog: stop motors if a tick takes longer")
 
 
@@ -176,6 +185,11 @@ class MapConfig:
     file: str = spec("map.sqlite")
     index: Literal["auto", "exact", "hnsw"] = spec("auto", doc="auto = exact below ann_threshold features")
     ann_threshold: int = spec(50000, lo=0, hi=10**9)
+    db_rule: Literal["place", "paper"] = spec(
+        "place", doc="feature match rule: ratio test vs a neighbour from another place, or the paper's 2-NN")
+    hnsw_m: int = spec(8, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")
+    hnsw_ef_search: int = spec(64, lo=4, hi=4096, doc="faiss HNSW search breadth (recall vs latency)")
+    hnsw_ef_construction: int = spec(40, lo=4, hi=4096)
 
 
 @dataclass(frozen=True)

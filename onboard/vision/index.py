@@ -1,0 +1,227 @@
+"""k-nearest-neighbour search over the map's descriptors, growing as features are inserted.
+
+The paper (IV-B.2) needs the two nearest DB features of every query feature and uses MPNN, an
+approximate kd-tree that grows incrementally. Two backends here, both incremental (no rebuild
+when features are added):
+
+* :class:`ExactIndex`: exact L2 by BLAS (``|q|^2 + |t|^2 - 2 q.t``, as :func:`~onboard.vision.features.knn2`)
+  over a growing float32 copy of the descriptors. Cost is linear in the DB size.
+* :class:`HnswIndex`: faiss ``IndexHNSWSQ`` with the ``QT_8bit_direct`` scalar quantizer, i.e. an
+  HNSW graph over the uint8 descriptors stored *losslessly* in 128 bytes each (distances are
+  exact L2; only the graph search is approximate). faiss is the optional ``ann`` extra and is
+  imported on first use.
+
+:class:`SearchIndex` starts exact and moves to HNSW once the DB holds ``map.ann_threshold``
+features (``map.index = auto``); the threshold is where HNSW overtakes exact search for a
+320x240 frame's ~450 query features (``onboard bench localize`` measures it).
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Any, Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.config import MapConfig
+from onboard.errors import ConfigError
+
+log = logging.getLogger(__name__)
+
+DIM = 128
+#: train rows per BLAS block (bounds the Q x block distance matrix to a few tens of MB)
+BLOCK_ROWS = 16384
+
+IntArray = NDArray[np.intp]
+DistArray = NDArray[np.float32]
+
+
+class Backend(Protocol):
+    kind: str
+
+    def __len__(self) -> int: ...
+
+    def add(self, descriptors: NDArray[np.uint8]) -> None: ...
+
+    def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]: ...
+
+    @property
+    def nbytes(self) -> int: ...
+
+
+class ExactIndex:
+    """Exact k-NN by sgemm over a growing float32 matrix (amortized doubling, no rebuild)."""
+
+    kind = "exact"
+
+    def __init__(self, capacity: int = 1024) -> None:
+        self._f32 = np.zeros((capacity, DIM), np.float32)
+        self._sq = np.zeros(capacity, np.float32)
+        self._n = 0
+
+    def __len__(self) -> int:
+        return self._n
+
+    @property
+    def nbytes(self) -> int:
+        return int(self._f32.nbytes + self._sq.nbytes)
+
+    def add(self, descriptors: NDArray[np.uint8]) -> None:
+        d = np.asarray(descriptors, np.float32).reshape(-1, DIM)
+        need = self._n + len(d)
+        if need > len(self._f32):
+            cap = max(need, 2 * len(self._f32))
+            f32 = np.zeros((cap, DIM), np.float32)
+            f32[: self._n] = self._f32[: self._n]
+            sq = np.zeros(cap, np.float32)
+            sq[: self._n] = self._sq[: self._n]
+            self._f32, self._sq = f32, sq
+        self._f32[self._n:need] = d
+        self._sq[self._n:need] = np.einsum("ij,ij->i", d, d)
+        self._n = need
+
+    def descriptors(self) -> NDArray[np.uint8]:
+        return self._f32[: self._n].astype(np.uint8)
+
+    def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
+        """Exact k nearest rows: ``(index, dist2)`` of shape (Q, k), ascending; -1/inf pad."""
+        q = np.asarray(query, np.float32).reshape(-1, DIM)
+        best_i = np.full((len(q), k), -1, np.intp)
+        best_d = np.full((len(q), k), np.inf, np.float32)
+        if len(q) == 0 or self._n == 0:
+            return best_i, best_d
+        qsq = np.einsum("ij,ij->i", q, q)[:, None]
+        for start in range(0, self._n, BLOCK_ROWS):
+            stop = min(self._n, start + BLOCK_ROWS)
+            d2 = self._sq[None, start:stop] - 2.0 * (q @ self._f32[start:stop].T)
+            kk = min(k, stop - start)
+            part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if stop - start > kk else \
+                np.broadcast_to(np.arange(kk), (len(q), kk))
+            vals = np.take_along_axis(d2, part, axis=1) + qsq
+            best_i, best_d = _merge_topk(best_i, best_d, part + start, vals.astype(np.float32), k)
+        np.maximum(best_d, 0.0, out=best_d)
+        return best_i, best_d
+
+
+def _merge_topk(ia: IntArray, da: DistArray, ib: IntArray, db: DistArray, k: int) -> tuple[IntArray, DistArray]:
+    i = np.concatenate((ia, ib), axis=1)
+    d = np.concatenate((da, db), axis=1)
+    order = np.argsort(d, axis=1, kind="stable")[:, :k]
+    return np.take_along_axis(i, order, axis=1), np.take_along_axis(d, order, axis=1)
+
+
+def load_faiss() -> Any:
+    """Import faiss (the ``ann`` extra) or raise a ConfigError saying how to get it."""
+    try:
+        import faiss  # type: ignore[import-not-found,import-untyped,unused-ignore]
+    except ImportError as err:
+        raise ConfigError("map.index: 'hnsw' needs faiss: pip install onboard[ann] "
+                          "(or set map.index: exact)") from err
+    return faiss
+
+
+def faiss_available() -> bool:
+    try:
+        load_faiss()
+    except ConfigError:
+        return False
+    return True
+
+
+class HnswIndex:
+    """faiss HNSW over losslessly stored uint8 descriptors (IndexHNSWSQ, QT_8bit_direct)."""
+
+    kind = "hnsw"
+
+    def __init__(self, m: int = 8, ef_search: int = 64, ef_construction: int = 40) -> None:
+        faiss = load_faiss()
+        self._index = faiss.IndexHNSWSQ(DIM, faiss.ScalarQuantizer.QT_8bit_direct, m)
+        self._index.hnsw.efConstruction = ef_construction
+        self._index.hnsw.efSearch = ef_search
+        if not self._index.is_trained:  # 8bit_direct has nothing to learn; faiss still wants the call
+            self._index.train(np.zeros((1, DIM), np.float32))
+
+    def __len__(self) -> int:
+        return int(self._index.ntotal)
+
+    @property
+    def ef_search(self) -> int:
+        return int(self._index.hnsw.efSearch)
+
+    @ef_search.setter
+    def ef_search(self, value: int) -> None:
+        self._index.hnsw.efSearch = int(value)
+
+    @property
+    def nbytes(self) -> int:
+        """Codes + HNSW links + per-node offsets and levels (what faiss holds for the index)."""
+        h = self._index.hnsw
+        codes = self._index.storage.codes.size()
+        return int(codes + 4 * h.neighbors.size() + 8 * h.offsets.size() + 4 * h.levels.size()
+                   + 8 * h.assign_probas.size() + 4 * h.cum_nneighbor_per_level.size())
+
+    def add(self, descriptors: NDArray[np.uint8]) -> None:
+        d = np.ascontiguousarray(np.asarray(descriptors, np.float32).reshape(-1, DIM))
+        if len(d):
+            self._index.add(d)
+
+    def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
+        q = np.ascontiguousarray(np.asarray(query, np.float32).reshape(-1, DIM))
+        if len(q) == 0 or len(self) == 0:
+            return np.full((len(q), k), -1, np.intp), np.full((len(q), k), np.inf, np.float32)
+        d, i = self._index.search(q, k)
+        i = i.astype(np.intp)
+        d = np.where(i < 0, np.inf, d).astype(np.float32)
+        return i, d
+
+
+class SearchIndex:
+    """The DB's k-NN index: exact while small, HNSW from ``map.ann_threshold`` features on.
+
+    ``map.index``: ``exact`` always exact, ``hnsw`` always HNSW (needs faiss), ``auto`` switches
+    once (the exact store's descriptors are handed to HNSW, then dropped); without faiss ``auto``
+    stays exact and logs why.
+    """
+
+    def __init__(self, cfg: MapConfig | None = None) -> None:
+        self.cfg = cfg or MapConfig()
+        self._backend: Backend = self._hnsw() if self.cfg.index == "hnsw" else ExactIndex()
+        self._warned = False
+
+    @property
+    def kind(self) -> str:
+        return self._backend.kind
+
+    def __len__(self) -> int:
+        return len(self._backend)
+
+    @property
+    def nbytes(self) -> int:
+        return self._backend.nbytes
+
+    def _hnsw(self) -> HnswIndex:
+        return HnswIndex(self.cfg.hnsw_m, self.cfg.hnsw_ef_search, self.cfg.hnsw_ef_construction)
+
+    def add(self, descriptors: NDArray[np.uint8]) -> None:
+        self._backend.add(descriptors)
+        if (self.cfg.index == "auto" and isinstance(self._backend, ExactIndex)
+                and len(self._backend) >= self.cfg.ann_threshold):
+            self._switch_to_hnsw()
+
+    def _switch_to_hnsw(self) -> None:
+        if not faiss_available():
+            if not self._warned:
+                log.warning("map.index auto: faiss not installed, staying exact at %d features "
+                            "(pip install onboard[ann])", len(self._backend))
+                self._warned = True
+            return
+        assert isinstance(self._backend, ExactIndex)
+        hnsw = self._hnsw()
+        hnsw.add(self._backend.descriptors())
+        log.info("search index: exact -> hnsw at %d features", len(hnsw))
+        self._backend = hnsw
+
+    def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
+        """k nearest DB features of each query row: ``(index, dist2)``, ascending, -1/inf pad."""
+        return self._backend.search(query, k)

@@ -1,0 +1,220 @@
+"""Localization by majority voting + RANSAC verification (paper IV-B.1).
+
+Every query feature matched in the DB (the rule of :mod:`onboard.vision.featuredb`) votes for
+every vertex its DB feature appears in. The best-voted vertices are verified by the essential
+matrix between the query's and the vertex's canonical zero-tilt coordinates (5-point RANSAC,
+:func:`~onboard.vision.geometry.estimate_essential`, thresholds in each camera's own pixels,
+so a camera with other intrinsics or tilt localizes in the same map). A vertex is accepted when
+the inliers reach ``vision.min_inliers``; the most inliers wins.
+
+Verification runs in vote order and stops once the best accepted inlier count reaches the next
+candidate's votes: inliers never exceed votes, so no later candidate could win.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.vision.camera import CameraModel
+from onboard.vision.featuredb import FeatureDB, FeatureMatches, Votes
+from onboard.vision.features import Features
+from onboard.vision.geometry import RansacParams, TwoView, estimate_essential
+
+IntArray = NDArray[np.intp]
+FloatArray = NDArray[np.float64]
+
+#: TwoView statuses that count as a verified match (no_baseline: same place, epipoles undefined)
+ACCEPTED = ("ok", "no_baseline")
+
+
+@dataclass(frozen=True)
+class Query:
+    """A frame's features with their canonical coordinates and the camera that took them."""
+
+    features: Features
+    canonical: FloatArray  # (N, 2) zero-tilt normalized coordinates
+    camera: CameraModel
+
+    @classmethod
+    def from_features(cls, features: Features, camera: CameraModel) -> Query:
+        """Tilt-correct (paper eqs. 2-5); features whose ray points behind the level camera are dropped."""
+        canonical = camera.to_canonical(features.xy)
+        ok = np.all(np.isfinite(canonical), axis=1)
+        if not ok.all():
+            keep = np.flatnonzero(ok)
+            return cls(features.subset(keep), canonical[keep], camera)
+        return cls(features, canonical, camera)
+
+    def __len__(self) -> int:
+        return len(self.features)
+
+    @property
+    def focal(self) -> float:
+        return float(np.sqrt(self.camera.fx * self.camera.fy))
+
+
+@dataclass(frozen=True)
+class Verification:
+    """The query matched to one vertex: the pairs that voted for it and their two-view geometry."""
+
+    vertex: int
+    votes: int
+    two_view: TwoView
+    query_index: IntArray  # rows of the query's features
+    feature: IntArray  # DB feature ids
+    vertex_xy: FloatArray  # canonical coordinates of the vertex's appearances
+
+    @property
+    def inliers(self) -> int:
+        return self.two_view.inliers
+
+    @property
+    def accepted(self) -> bool:
+        return self.two_view.status in ACCEPTED
+
+
+@dataclass(frozen=True)
+class Candidate:
+    vertex: int
+    votes: int
+    inliers: int
+    status: str
+
+
+@dataclass(frozen=True)
+class LocalizeResult:
+    """Where a frame is in the map, or why not; and what the mapping step did with it.
+
+    ``status``: ``ok`` or the reason localization failed (``no_features``, ``empty_map``,
+    ``too_few_matches``, ``votes_split``, ``ransac_failed``). ``vertex`` is the robot's place:
+    the accepted vertex, or the vertex just inserted (``inserted``; paper IV-B: "the added vertex
+    is then returned as robot's current location"), else None. ``verified_vertex`` is the
+    existing vertex the pairs and ``two_view`` (E, epipoles, R, t) refer to: the controller's
+    actual view is the query (a), the desired view the vertex (b).
+    """
+
+    status: str
+    vertex: int | None
+    votes: int = 0
+    inliers: int = 0
+    inserted: bool = False
+    verified_vertex: int | None = None
+    two_view: TwoView | None = None
+    query_index: IntArray = field(default_factory=lambda: np.zeros(0, np.intp))
+    query_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    vertex_xy: FloatArray = field(default_factory=lambda: np.zeros((0, 2)))
+    n_features: int = 0
+    matched: int = 0
+    candidates: tuple[Candidate, ...] = ()
+    edges: tuple[tuple[int, int], ...] = ()  # (vertex, inliers) of the edges a new vertex got
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def inlier_mask(self) -> NDArray[np.bool_]:
+        return self.two_view.inlier_mask if self.two_view is not None else np.zeros(0, bool)
+
+
+@dataclass
+class Evidence:
+    """Matches, votes and the verifications done so far for one query (reused by mapping)."""
+
+    query: Query
+    matches: FeatureMatches
+    votes: Votes
+    order: IntArray  # vertices by votes, descending (only those with any vote)
+    counts: IntArray  # votes per vertex id
+    verified: dict[int, Verification] = field(default_factory=dict)
+
+    def votes_for(self, vertex: int) -> int:
+        return int(self.counts[vertex]) if 0 <= vertex < len(self.counts) else 0
+
+    def best(self) -> Verification | None:
+        ok = [v for v in self.verified.values() if v.accepted]
+        return max(ok, key=lambda v: (v.inliers, v.votes, -v.vertex)) if ok else None
+
+
+class Localizer:
+    """Majority voting over a :class:`FeatureDB` and RANSAC verification of the candidates."""
+
+    def __init__(self, db: FeatureDB, focal_of: Callable[[int], float], params: RansacParams,
+                 max_candidates: int = 3) -> None:
+        self.db = db
+        self.focal_of = focal_of
+        self.params = params
+        self.max_candidates = max_candidates
+
+    def evidence(self, query: Query, n_vertices: int) -> Evidence:
+        matches = self.db.match(query.features.descriptors)
+        votes = self.db.votes(matches)
+        counts = np.bincount(votes.vertex, minlength=n_vertices).astype(np.intp)
+        voted = np.flatnonzero(counts)
+        order = voted[np.lexsort((voted, -counts[voted]))]
+        return Evidence(query, matches, votes, order.astype(np.intp), counts)
+
+    def verify(self, ev: Evidence, vertex: int) -> Verification:
+        if vertex in ev.verified:
+            return ev.verified[vertex]
+        sel = np.flatnonzero(ev.votes.vertex == vertex)
+        m = ev.votes.match[sel]
+        qi = ev.matches.query[m]
+        xa = ev.query.canonical[qi]
+        xb = self.db.appearance_xy(ev.votes.appearance[sel])
+        tv = estimate_essential(xa, xb, self.params, ev.query.focal, self.focal_of(vertex))
+        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb)
+        ev.verified[vertex] = ver
+        return ver
+
+    def verify_candidates(self, ev: Evidence, limit: int, exhaustive: bool = False) -> None:
+        """Verify up to ``limit`` vertices with >= min_inliers votes, in vote order.
+
+        Unless ``exhaustive``, stop once the best accepted inliers reach the next one's votes.
+        """
+        for v in ev.order[:limit]:
+            votes = int(ev.counts[v])
+            if votes < self.params.min_inliers:
+                break
+            best = ev.best()
+            if not exhaustive and best is not None and best.inliers >= votes:
+                break
+            self.verify(ev, int(v))
+
+    def localize(self, query: Query, n_vertices: int) -> tuple[LocalizeResult, Evidence | None]:
+        """Vote, verify the top ``max_candidates``, accept the most inliers (>= min_inliers)."""
+        n = len(query)
+        if n == 0:
+            return LocalizeResult("no_features", None), None
+        if self.db.n_features == 0:
+            return LocalizeResult("empty_map", None, n_features=n), None
+        ev = self.evidence(query, n_vertices)
+        self.verify_candidates(ev, self.max_candidates)
+        return result_from(ev, self.params.min_inliers), ev
+
+
+def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
+                edges: tuple[tuple[int, int], ...] = ()) -> LocalizeResult:
+    """Summarize the evidence: the accepted vertex and its pairs, or the failure reason."""
+    top_votes = int(ev.counts[ev.order[0]]) if len(ev.order) else 0
+    cands = tuple(Candidate(v.vertex, v.votes, v.inliers, v.two_view.status)
+                  for v in sorted(ev.verified.values(), key=lambda v: -v.votes))
+    common = {"n_features": len(ev.query), "matched": len(ev.matches), "candidates": cands,
+              "inserted": inserted, "edges": edges}
+    best = ev.best()
+    if best is None:
+        if len(ev.matches) < min_inliers:
+            status = "too_few_matches"
+        elif top_votes < min_inliers:
+            status = "votes_split"
+        else:
+            status = "ransac_failed"
+        return LocalizeResult(status, vertex, top_votes, 0, **common)  # type: ignore[arg-type]
+    return LocalizeResult("ok", best.vertex if vertex is None else vertex, best.votes, best.inliers,
+                          verified_vertex=best.vertex, two_view=best.two_view, query_index=best.query_index,
+                          query_xy=ev.query.canonical[best.query_index], vertex_xy=best.vertex_xy,
+                          **common)  # type: ignore[arg-type]

@@ -1,0 +1,278 @@
+"""Localize-or-insert, the per-frame mapping step (paper IV-B): the :class:`Mapper`.
+
+"Given a graph and its feature database, the robot captures an image and extracts its SIFT
+features. If a vertex with the same image already exists, that vertex is the location of the
+robot. Otherwise new features are pushed into the database, and a new vertex is created and
+inserted after generating the necessary edges towards similar vertices." Mapping, tracking and
+global localization are this one procedure; :meth:`Mapper.localize` is its read-only half.
+
+Keyframe policy (paper IV-B, ``vision.keyframe``): a frame becomes a vertex only when no vertex,
+the last inserted one included, shares more than ``max_shared_features`` verified matches
+(inliers) with it, and it has at least ``min_features`` features. With ``require_link`` it must
+also be similar (>= ``min_inliers``) to the last inserted vertex, the paper's literal rule;
+without it a frame similar to nothing starts a new part of the map (a new place, or a kidnap).
+Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from collections import OrderedDict
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.config import Config, MapConfig, VisionConfig
+from onboard.errors import MapFileError
+from onboard.vision.camera import CameraModel
+from onboard.vision.featuredb import FeatureDB
+from onboard.vision.features import FeatureExtractor, Features
+from onboard.vision.geometry import RansacParams
+from onboard.vision.graph import AppearanceGraph
+from onboard.vision.localize import Evidence, Localizer, LocalizeResult, Query, result_from
+from onboard.vision.mapstore import Appearances, MapStore, VertexRecord
+
+log = logging.getLogger(__name__)
+
+#: thumbnail width stored per vertex for ``map draw`` (JPEG, a few kB)
+THUMB_WIDTH = 96
+#: vertices whose appearances features_of keeps in memory
+FEATURES_CACHE = 32
+
+Frame = NDArray[np.uint8] | Features | Query
+
+
+@dataclass(frozen=True)
+class VertexFeatures:
+    """A vertex's appearances (for matching the current frame against a waypoint, match_ratio)."""
+
+    vertex: int
+    source: str
+    robot: str
+    camera: CameraModel
+    feature: NDArray[np.intp]  # DB feature ids
+    descriptors: NDArray[np.uint8]  # (N, 128)
+    canonical: NDArray[np.float64]  # (N, 2) zero-tilt normalized
+    pixel: NDArray[np.float64]  # (N, 2) in the vertex's own camera
+    scale: NDArray[np.float64]
+    orientation: NDArray[np.float64]
+
+    def __len__(self) -> int:
+        return len(self.feature)
+
+
+def map_settings(vision: VisionConfig, map_cfg: MapConfig) -> dict[str, Any]:
+    """Feature settings recorded in a new map's meta."""
+    return {"sift": dataclasses.asdict(vision.sift), "ratio": vision.ratio, "db_rule": map_cfg.db_rule,
+            "descriptor": "sift-uint8-128"}
+
+
+class Mapper:
+    """The map in memory (DB + graph) over its file, for one robot and camera.
+
+    ``Mapper(store, camera, vision, robot)``; ``process(frame, source)`` per frame while
+    mapping, ``localize(frame)`` read-only, ``features_of(vertex)`` for navigation.
+    """
+
+    def __init__(self, store: MapStore, camera: CameraModel, vision: VisionConfig | None = None,
+                 robot: str = "robot", map_cfg: MapConfig | None = None) -> None:
+        self.store = store
+        self.camera = camera
+        self.vision = vision or VisionConfig()
+        self.robot = robot
+        cfg = map_cfg or MapConfig()
+        rule = store.meta.get("settings", {}).get("db_rule", cfg.db_rule)
+        self.map_cfg = dataclasses.replace(cfg, db_rule=rule)  # the map's own rule governs its DB
+        self.params = RansacParams.from_config(self.vision)
+        self.db = FeatureDB(self.map_cfg, self.vision.ratio)
+        self.graph = AppearanceGraph()
+        self.vertices: list[VertexRecord] = []
+        self._focal: list[float] = []
+        self.localizer = Localizer(self.db, self._focal.__getitem__, self.params, self.vision.max_candidates)
+        self.last_inserted: int | None = None
+        self._extractor: FeatureExtractor | None = None
+        self._cache: OrderedDict[int, VertexFeatures] = OrderedDict()
+        self._load()
+
+    @classmethod
+    def open(cls, path: str | Path, cfg: Config, *, readonly: bool = False, create: bool = True,
+             synchronous: str = "FULL") -> Mapper:
+        """Open ``path`` (or create it when absent and ``create``) for the robot and camera of ``cfg``."""
+        camera = CameraModel.from_config(cfg.camera)
+        p = Path(path)
+        if not p.exists() and create and not readonly:
+            store = MapStore.create(p, robot=cfg.robot.name, camera=camera,
+                                    settings=map_settings(cfg.vision, cfg.map), synchronous=synchronous)
+        else:
+            store = MapStore.open(p, readonly=readonly, synchronous=synchronous)
+        try:
+            return cls(store, camera, cfg.vision, cfg.robot.name, cfg.map)
+        except BaseException:
+            store.close()
+            raise
+
+    def close(self) -> None:
+        self.store.close()
+
+    def __enter__(self) -> Mapper:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def _load(self) -> None:
+        t0 = time.perf_counter()
+        stored = self.store.load()
+        for v in stored.vertices:
+            self._add_vertex_record(v)
+        self.db.load(stored.descriptors, stored.app_feature, stored.app_vertex, stored.app_canonical)
+        for a, b, w in stored.edges:
+            if not (0 <= a < len(self.vertices) and 0 <= b < len(self.vertices)):
+                raise MapFileError(f"{self.store.path}: damaged map file: edge {a}-{b} to a missing vertex")
+            self._add_edge(a, b, w)
+        if stored.vertices:
+            log.info("%s: %d vertices, %d features loaded in %.2f s (%s index)", self.store.path,
+                     len(self.vertices), self.db.n_features, time.perf_counter() - t0, self.db.index.kind)
+
+    def _add_vertex_record(self, v: VertexRecord) -> None:
+        self.vertices.append(v)
+        self._focal.append(float(np.sqrt(v.camera.fx * v.camera.fy)))
+        self.graph.add_vertex(v.id, v.source)
+
+    def _add_edge(self, a: int, b: int, w: int) -> None:
+        self.graph.add_edge(a, b, w)
+        self.db.link(a, b)
+
+    # sizes ------------------------------------------------------------------------------------
+
+    @property
+    def n_vertices(self) -> int:
+        return len(self.vertices)
+
+    @property
+    def n_features(self) -> int:
+        return self.db.n_features
+
+    @property
+    def n_edges(self) -> int:
+        return self.graph.n_edges
+
+    def vertex(self, vertex: int) -> VertexRecord:
+        if not 0 <= vertex < len(self.vertices):
+            raise KeyError(f"vertex {vertex} is not in the map ({len(self.vertices)} vertices)")
+        return self.vertices[vertex]
+
+    # per frame --------------------------------------------------------------------------------
+
+    def query(self, frame: Frame, camera: CameraModel | None = None) -> Query:
+        """Features of a frame (grey/BGR image, Features in pixels, or a ready Query)."""
+        if isinstance(frame, Query):
+            return frame
+        cam = camera or self.camera
+        if isinstance(frame, Features):
+            return Query.from_features(frame, cam)
+        if self._extractor is None:
+            self._extractor = FeatureExtractor(self.vision.sift)
+        return Query.from_features(self._extractor.extract(frame), cam)
+
+    def localize(self, frame: Frame, camera: CameraModel | None = None) -> LocalizeResult:
+        """Where is this frame? Never changes the map."""
+        return self.localizer.localize(self.query(frame, camera), self.n_vertices)[0]
+
+    def process(self, frame: Frame, source: str, camera: CameraModel | None = None) -> LocalizeResult:
+        """Localize, and insert the frame as a keyframe when the policy says so (one transaction)."""
+        q = self.query(frame, camera)
+        res, ev = self.localizer.localize(q, self.n_vertices)
+        if res.status == "no_features" or len(q) < self.vision.keyframe.min_features:
+            return res
+        if ev is None:  # empty map: the first keyframe
+            return self._insert(q, source, None, frame, res.status)
+        kf = self.vision.keyframe
+        if res.inliers > kf.max_shared_features:
+            return res  # a vertex already shows this view
+        last = self.last_inserted
+        if kf.require_link and last is not None:
+            if ev.votes_for(last) < self.params.min_inliers:
+                return res
+            link = self.localizer.verify(ev, last)
+            if not link.accepted:
+                return res
+            if link.inliers > kf.max_shared_features:
+                return result_from(ev, self.params.min_inliers)
+        return self._insert(q, source, ev, frame, res.status)
+
+    def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
+               robot: str | None = None) -> LocalizeResult:
+        """Insert a frame as a vertex regardless of the keyframe policy (map merge, goals)."""
+        q = self.query(frame, camera)
+        res, ev = self.localizer.localize(q, self.n_vertices)
+        if res.status == "no_features":
+            return res
+        return self._insert(q, source, ev, frame, res.status, robot)
+
+    def _insert(self, q: Query, source: str, ev: Evidence | None, frame: Frame, status: str,
+                robot: str | None = None) -> LocalizeResult:
+        if self.store.readonly:
+            raise MapFileError(f"{self.store.path}: opened read-only, cannot insert a vertex")
+        vid = len(self.vertices)
+        n = len(q)
+        matched_q = ev.matches.query if ev is not None else np.zeros(0, np.intp)
+        matched_f = ev.matches.feature if ev is not None else np.zeros(0, np.intp)
+        edges: list[tuple[int, int]] = []
+        if ev is not None:
+            self.localizer.verify_candidates(ev, self.vision.keyframe.max_edge_candidates, exhaustive=True)
+            edges = sorted(((v.vertex, v.inliers) for v in ev.verified.values() if v.accepted),
+                           key=lambda e: -e[1])
+        new_mask = np.ones(n, bool)
+        new_mask[matched_q] = False
+        new_q = np.flatnonzero(new_mask)
+        rows = np.concatenate((matched_q, new_q))
+        first_new = self.db.n_features
+        feature = np.concatenate((matched_f, np.arange(first_new, first_new + len(new_q)))).astype(np.intp)
+        f = q.features
+        apps = Appearances(feature, f.xy[rows].astype(np.float64), q.canonical[rows],
+                           f.scale[rows].astype(np.float64), f.orientation[rows].astype(np.float64))
+        rec = VertexRecord(vid, source, robot or self.robot, q.camera, time.time(), self.db.n_appearances, n)
+        self.store.write_vertex(rec, f.descriptors[new_q], first_new, apps,
+                                [(vid, v, w) for v, w in edges], _thumbnail(frame))
+        # committed: now the in-memory map follows
+        self._add_vertex_record(rec)
+        self.db.add_appearances(vid, matched_f, q.canonical[matched_q])
+        self.db.add_features(vid, f.descriptors[new_q], q.canonical[new_q])
+        for v, w in edges:
+            self._add_edge(vid, v, w)
+        self.last_inserted = vid
+        if ev is None:
+            return LocalizeResult(status, vid, inserted=True, n_features=n)
+        return result_from(ev, self.params.min_inliers, vertex=vid, inserted=True, edges=tuple(edges))
+
+    # navigation -------------------------------------------------------------------------------
+
+    def features_of(self, vertex: int) -> VertexFeatures:
+        """The appearances of ``vertex``: descriptors and canonical coordinates (+ pixels, scale...)."""
+        if vertex in self._cache:
+            self._cache.move_to_end(vertex)
+            return self._cache[vertex]
+        rec = self.vertex(vertex)
+        apps, desc = self.store.vertex_appearances(rec)
+        vf = VertexFeatures(rec.id, rec.source, rec.robot, rec.camera, apps.feature, desc, apps.canonical,
+                            apps.pixel, apps.scale, apps.orientation)
+        self._cache[vertex] = vf
+        if len(self._cache) > FEATURES_CACHE:
+            self._cache.popitem(last=False)
+        return vf
+
+
+def _thumbnail(frame: Frame) -> bytes | None:
+    if not isinstance(frame, np.ndarray) or frame.size == 0:
+        return None
+    h, w = frame.shape[:2]
+    small = cv2.resize(frame, (THUMB_WIDTH, max(1, round(h * THUMB_WIDTH / w))), interpolation=cv2.INTER_AREA)
+    ok, buf = cv2.imencode(".jpg", small, [cv2.IMWRITE_JPEG_QUALITY, 80])
+    return bytes(buf) if ok else None

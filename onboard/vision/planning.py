@@ -1,0 +1,42 @@
+"""Planning in appearance space (paper IV-C): Dijkstra with edge cost 1 / w_ij.
+
+Edges of many matched features are cheap, so the path favours well-recognised places and keeps
+enough overlap between successive waypoints for the servo (paper III-B); it is not the metric
+shortest path. A missing edge is an infinite dissimilarity: an unreachable goal is a
+:class:`PlanningError` saying which vertices are not connected.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import networkx as nx
+
+from onboard.errors import PlanningError
+from onboard.vision.graph import AppearanceGraph
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Waypoints from start to goal (vertex ids, both ends included) and the summed 1/w cost."""
+
+    path: list[int]
+    cost: float
+
+
+def edge_cost(a: int, b: int, data: dict[str, int]) -> float:
+    """The paper's distance between similar images: 1 / w_ij."""
+    return 1.0 / float(data["weight"])
+
+
+def plan(graph: AppearanceGraph, start: int, goal: int) -> Plan:
+    """Dijkstra from ``start`` to ``goal``; raises PlanningError when there is no path."""
+    for name, v in (("start", start), ("goal", goal)):
+        if v not in graph:
+            raise PlanningError(f"{name} vertex {v} is not in the map ({len(graph)} vertices)")
+    try:
+        cost, path = nx.single_source_dijkstra(graph.g, start, goal, weight=edge_cost)
+    except nx.NetworkXNoPath as err:
+        raise PlanningError(f"goal vertex {goal} is unreachable from vertex {start}: no chain of similar "
+                            f"images joins them (the map has {graph.components()} separate parts)") from err
+    return Plan([int(v) for v in path], float(cost))
