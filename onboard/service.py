@@ -48,8 +48,11 @@ class Notifier:
     """Sends sd_notify messages to ``address`` (None = disabled: every call is a no-op).
 
     Thread-safe. Send failures are logged once and reported as False; they never raise, since
-    the service manager's own watchdog is what acts on missing keep-alives.
+    the service manager's own watchdog is what acts on missing keep-alives. A send waits at most
+    :attr:`SEND_TIMEOUT_S` when the manager's queue is full, so the loop thread never hangs on it.
     """
+
+    SEND_TIMEOUT_S = 0.1
 
     def __init__(self, address: str | None, watchdog_s: float | None = None) -> None:
         self.address = address or None
@@ -82,6 +85,7 @@ class Notifier:
             try:
                 if self._sock is None:
                     self._sock = socket.socket(socket.AF_UNIX, socket.SOCK_DGRAM | socket.SOCK_CLOEXEC)
+                    self._sock.settimeout(self.SEND_TIMEOUT_S)
                 self._sock.sendto(payload, target)
             except OSError as err:
                 if not self._warned:
