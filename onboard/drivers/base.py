@@ -87,6 +87,7 @@ class Device(ABC):
     def __init__(self, *, clock: Clock = time.monotonic, threaded: bool = True) -> None:
         self.clock = clock
         self._closed = False
+        self._closing = False  # set by close(): the reader thread stops before the close hook runs
         self._lock = threading.RLock()
         self._thread: threading.Thread | None = None
         self._thread_error: BaseException | None = None
@@ -103,12 +104,12 @@ class Device(ABC):
 
     def _run_thread(self, period_s: float) -> None:
         try:
-            while not self._closed:
+            while not (self._closed or self._closing):
                 self.pump()
                 if period_s > 0:
                     time.sleep(period_s)
         except BaseException as err:  # reported to the caller by check(), never swallowed
-            if not self._closed:
+            if not (self._closed or self._closing):
                 self._thread_error = err
 
     def pump(self) -> None:
@@ -137,16 +138,21 @@ class Device(ABC):
         return self._closed
 
     def close(self) -> None:
-        """Stop the device safely and release it; safe to call twice."""
+        """Stop the device safely and release it; safe to call twice.
+
+        The reader thread is stopped and joined first, so the close hook owns the port alone.
+        """
         with self._lock:
-            if self._closed:
+            if self._closed or self._closing:
                 return
+            self._closing = True
+        if self._thread is not None and self._thread is not threading.current_thread():
+            self._thread.join(timeout=2.0)
+        with self._lock:
             try:
                 self._close_hook()
             finally:
                 self._closed = True
-        if self._thread is not None and self._thread is not threading.current_thread():
-            self._thread.join(timeout=2.0)
 
     @abstractmethod
     def _close_hook(self) -> None:
