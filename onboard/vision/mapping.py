@@ -208,16 +208,25 @@ class Mapper:
         return self._insert(q, source, ev, frame, res.status)
 
     def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
-               robot: str | None = None) -> LocalizeResult:
+               robot: str | None = None, thumbnail: bytes | None = None) -> LocalizeResult:
         """Insert a frame as a vertex regardless of the keyframe policy (map merge, goals)."""
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
         if res.status == "no_features":
             return res
-        return self._insert(q, source, ev, frame, res.status, robot)
+        return self._insert(q, source, ev, frame, res.status, robot, thumbnail)
+
+    def add_edges(self, edges: list[tuple[int, int, int]]) -> None:
+        """Join existing vertices (a, b, inliers) in one transaction (map merge)."""
+        for a, b, _ in edges:
+            self.vertex(a)
+            self.vertex(b)
+        self.store.write_edges(edges)
+        for a, b, w in edges:
+            self._add_edge(a, b, w)
 
     def _insert(self, q: Query, source: str, ev: Evidence | None, frame: Frame, status: str,
-                robot: str | None = None) -> LocalizeResult:
+                robot: str | None = None, thumbnail: bytes | None = None) -> LocalizeResult:
         if self.store.readonly:
             raise MapFileError(f"{self.store.path}: opened read-only, cannot insert a vertex")
         vid = len(self.vertices)
@@ -240,7 +249,7 @@ class Mapper:
                            f.scale[rows].astype(np.float64), f.orientation[rows].astype(np.float64))
         rec = VertexRecord(vid, source, robot or self.robot, q.camera, time.time(), self.db.n_appearances, n)
         self.store.write_vertex(rec, f.descriptors[new_q], first_new, apps,
-                                [(vid, v, w) for v, w in edges], _thumbnail(frame))
+                                [(vid, v, w) for v, w in edges], thumbnail or _thumbnail(frame))
         # committed: now the in-memory map follows
         self._add_vertex_record(rec)
         self.db.add_appearances(vid, matched_f, q.canonical[matched_q])

@@ -13,7 +13,10 @@ from dataclasses import dataclass
 import networkx as nx
 
 from onboard.errors import PlanningError
+from onboard.vision.camera import CameraModel
 from onboard.vision.graph import AppearanceGraph
+from onboard.vision.localize import LocalizeResult
+from onboard.vision.mapping import Frame, Mapper
 
 
 @dataclass(frozen=True)
@@ -40,3 +43,34 @@ def plan(graph: AppearanceGraph, start: int, goal: int) -> Plan:
         raise PlanningError(f"goal vertex {goal} is unreachable from vertex {start}: no chain of similar "
                             f"images joins them (the map has {graph.components()} separate parts)") from err
     return Plan([int(v) for v in path], float(cost))
+
+
+@dataclass(frozen=True)
+class RoutePlan:
+    """A plan between two views: the localizations of both and the path."""
+
+    start: LocalizeResult
+    goal: LocalizeResult
+    plan: Plan
+
+
+def plan_views(mapper: Mapper, start: Frame, goal: Frame, *, insert_goal: bool = False,
+               goal_source: str = "goal", camera: CameraModel | None = None) -> RoutePlan:
+    """Localize the current view and the goal image, then Dijkstra between their vertices.
+
+    A goal image that localizes nowhere is inserted into the map first when ``insert_goal``
+    (paper IV-C: "the image is inserted and the vertex is set as the target location"), which
+    succeeds in planning only if it got an edge; otherwise it is a PlanningError.
+    """
+    here = mapper.localize(start, camera)
+    if here.vertex is None:
+        raise PlanningError(f"the current view is not in the map ({here.status})")
+    there = mapper.localize(goal, camera)
+    if there.vertex is None:
+        if not insert_goal:
+            raise PlanningError(f"the goal image is not in the map ({there.status}); "
+                                "insert it (--insert-goal) to plan towards it")
+        there = mapper.insert(goal, goal_source, camera)
+        if there.vertex is None:
+            raise PlanningError(f"the goal image cannot be inserted ({there.status})")
+    return RoutePlan(here, there, plan(mapper.graph, here.vertex, there.vertex))

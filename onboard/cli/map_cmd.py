@@ -1,0 +1,309 @@
+"""``onboard map ...``: build, inspect, localize in, plan in, draw and merge appearance maps."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from collections import Counter
+from pathlib import Path
+from typing import Any
+
+import cv2
+import networkx as nx
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.cli.output import emit_json, progress, table
+from onboard.config import Config, load_config
+from onboard.errors import InputFileError, MapFileError
+from onboard.vision.camera import CameraModel
+from onboard.vision.features import read_image
+from onboard.vision.localize import LocalizeResult
+from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import MapStore, camera_from_dict, camera_to_dict
+from onboard.vision.merge import merge_maps
+from onboard.vision.planning import plan_views
+
+IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm", ".tif", ".tiff")
+
+
+def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    p = sub.add_parser("map", help="appearance maps: build, info, localize, plan, draw, merge")
+    msub = p.add_subparsers(dest="map_command", metavar="ACTION", required=True)
+
+    b = msub.add_parser("build", help="feed images in order through localize-or-insert (like the robot)")
+    b.add_argument("inputs", nargs="+", metavar="IMAGES_OR_DIR")
+    b.add_argument("--config", required=True, help="robot config: camera, robot name, vision and map settings")
+    b.add_argument("--out", required=True, metavar="MAP", help="map file (created, or extended if it exists)")
+    _common(b)
+    b.set_defaults(handler=_build)
+
+    i = msub.add_parser("info", help="counts, robots, cameras, schema, integrity")
+    i.add_argument("map")
+    i.add_argument("--json", action="store_true", help="print one JSON document")
+    i.set_defaults(handler=_info)
+
+    lo = msub.add_parser("localize", help="localize images in the map (never changes it)")
+    lo.add_argument("map")
+    lo.add_argument("images", nargs="+", metavar="IMAGE")
+    lo.add_argument("--config", help="camera of the images (default: the map's creating camera)")
+    _common(lo)
+    lo.set_defaults(handler=_localize)
+
+    pl = msub.add_parser("plan", help="Dijkstra (cost 1/inliers) from one view to a goal view")
+    pl.add_argument("map")
+    pl.add_argument("--from", dest="start", required=True, metavar="IMAGE")
+    pl.add_argument("--to", dest="goal", required=True, metavar="IMAGE")
+    pl.add_argument("--config", help="camera of the images (default: the map's creating camera)")
+    pl.add_argument("--insert-goal", action="store_true",
+                    help="insert the goal image when it is not in the map (paper IV-C); changes the map")
+    _common(pl)
+    pl.set_defaults(handler=_plan)
+
+    d = msub.add_parser("draw", help="draw the graph with thumbnails and edge weights")
+    d.add_argument("map")
+    d.add_argument("-o", "--out", required=True, metavar="OUT.png")
+    d.set_defaults(handler=_draw)
+
+    m = msub.add_parser("merge", help="merge map B into map A (linked by localization) as a new map")
+    m.add_argument("map_a", metavar="A")
+    m.add_argument("map_b", metavar="B")
+    m.add_argument("-o", "--out", required=True, metavar="C")
+    m.add_argument("--config", help="vision and map settings for the linking (default: defaults)")
+    _common(m)
+    m.set_defaults(handler=_merge)
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
+    p.add_argument("--json", action="store_true", help="print one JSON document")
+
+
+# inputs ---------------------------------------------------------------------------------------
+
+
+def image_paths(inputs: list[str]) -> list[Path]:
+    """Files as given, directories expanded to their image files sorted by name."""
+    out: list[Path] = []
+    for raw in inputs:
+        p = Path(raw)
+        if p.is_dir():
+            files = sorted(f for f in p.iterdir() if f.suffix.lower() in IMAGE_SUFFIXES and f.is_file())
+            if not files:
+                raise InputFileError(f"{p}: directory holds no images ({', '.join(IMAGE_SUFFIXES)})")
+            out.extend(files)
+        elif p.is_file():
+            out.append(p)
+        else:
+            raise InputFileError(f"{p}: no such image file or directory")
+    return out
+
+
+def load_frame(path: Path, camera: CameraModel) -> NDArray[np.uint8]:
+    """Read an image at the camera's resolution (resized when only the scale differs)."""
+    image = read_image(path)
+    h, w = image.shape[:2]
+    if (w, h) == (camera.width, camera.height):
+        return image
+    if abs(w * camera.height - h * camera.width) > 0.01 * w * camera.height:
+        raise InputFileError(f"{path}: {w}x{h} does not have the aspect ratio of the camera "
+                             f"({camera.width}x{camera.height}, camera.width/height)")
+    return cv2.resize(image, (camera.width, camera.height), interpolation=cv2.INTER_AREA)
+
+
+def _open_config(args: argparse.Namespace, store_meta: dict[str, Any] | None = None) -> tuple[Config, CameraModel]:
+    cfg = load_config(args.config, args.overrides)
+    if args.config is None and store_meta is not None:
+        return cfg, camera_from_dict(store_meta["camera"])
+    return cfg, CameraModel.from_config(cfg.camera)
+
+
+def _open_readonly(path: str, args: argparse.Namespace) -> tuple[Mapper, Config, CameraModel]:
+    store = MapStore.open(path, readonly=True)
+    try:
+        cfg, cam = _open_config(args, store.meta)
+        return Mapper(store, cam, cfg.vision, cfg.robot.name, cfg.map), cfg, cam
+    except BaseException:
+        store.close()
+        raise
+
+
+# commands -------------------------------------------------------------------------------------
+
+
+def _build(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config, args.overrides)
+    camera = CameraModel.from_config(cfg.camera)
+    paths = image_paths(args.inputs)
+    t0 = time.perf_counter()
+    with Mapper.open(args.out, cfg) as mapper:
+        for n, path in enumerate(paths, 1):
+            res = mapper.process(load_frame(path, camera), path.name)
+            what = f"new vertex {res.vertex}" if res.inserted else f"at vertex {res.vertex}"
+            progress(f"[{n}/{len(paths)}] {path.name}: {res.status}, {what}, {res.inliers} inliers, "
+                     f"{mapper.n_vertices} vertices {mapper.n_features} features")
+        doc = {"vertices": mapper.n_vertices, "features": mapper.n_features, "edges": mapper.n_edges,
+               "seconds": round(time.perf_counter() - t0, 3)}
+    if args.json:
+        emit_json(doc)
+    else:
+        print(f"{args.out}: {doc['vertices']} vertices, {doc['features']} features, {doc['edges']} edges "
+              f"in {doc['seconds']:.2f} s")
+    return 0
+
+
+def _info(args: argparse.Namespace) -> int:
+    with MapStore.open(args.map, readonly=True) as store:
+        counts = store.counts()
+        rows = store.conn.execute("SELECT robot, camera FROM vertices").fetchall()
+        meta = store.meta
+    robots = Counter(r[0] for r in rows)
+    cameras = Counter(r[1] for r in rows)
+    doc = {"file": args.map, "bytes": Path(args.map).stat().st_size, "schema_version": meta["schema_version"],
+           "integrity": "ok", **counts,
+           "robots": [{"robot": r, "vertices": n} for r, n in robots.most_common()],
+           "cameras": [{**camera_from_dict_json(c), "vertices": n} for c, n in cameras.most_common()],
+           "created_by": meta["robot"], "created": meta["created"], "settings": meta["settings"]}
+    if args.json:
+        emit_json(doc)
+        return 0
+    print(f"{args.map}: schema {doc['schema_version']}, integrity ok, {doc['bytes']} bytes")
+    table([(k, counts[k]) for k in ("vertices", "features", "appearances", "edges")], ["table", "rows"])
+    table([(r["robot"], r["vertices"]) for r in doc["robots"]], ["robot", "vertices"])
+    table([(f"{c['fx']:.1f},{c['fy']:.1f},{c['cx']:.1f},{c['cy']:.1f}", f"{c['width']}x{c['height']}",
+            f"{math.degrees(c['tilt_rad']):.1f}", c["height_m"], c["vertices"]) for c in doc["cameras"]],
+          ["fx,fy,cx,cy", "size", "tilt_deg", "height_m", "vertices"])
+    return 0
+
+
+def camera_from_dict_json(text: str) -> dict[str, Any]:
+    return camera_to_dict(camera_from_dict(json.loads(text)))
+
+
+def _result_doc(name: str, res: LocalizeResult, mapper: Mapper) -> dict[str, Any]:
+    return {"image": name, "vertex": res.vertex,
+            "source": mapper.vertex(res.vertex).source if res.vertex is not None else None,
+            "votes": res.votes, "inliers": res.inliers, "status": res.status}
+
+
+def _localize(args: argparse.Namespace) -> int:
+    paths = [Path(p) for p in args.images]
+    for p in paths:
+        if not p.is_file():
+            raise InputFileError(f"{p}: no such image file")
+    mapper, _, cam = _open_readonly(args.map, args)
+    with mapper:
+        docs = [_result_doc(str(p), mapper.localize(load_frame(p, cam)), mapper) for p in paths]
+    if args.json:
+        emit_json(docs)
+    else:
+        table([(d["image"], d["status"], d["vertex"], d["source"], d["votes"], d["inliers"]) for d in docs],
+              ["image", "status", "vertex", "source", "votes", "inliers"])
+    return 0
+
+
+def _plan(args: argparse.Namespace) -> int:
+    for p in (args.start, args.goal):
+        if not Path(p).is_file():
+            raise InputFileError(f"{p}: no such image file")
+    if args.insert_goal:
+        store = MapStore.open(args.map)
+        cfg, cam = _open_config(args, store.meta)
+        mapper = Mapper(store, cam, cfg.vision, cfg.robot.name, cfg.map)
+    else:
+        mapper, cfg, cam = _open_readonly(args.map, args)
+    with mapper:
+        route = plan_views(mapper, load_frame(Path(args.start), cam), load_frame(Path(args.goal), cam),
+                           insert_goal=args.insert_goal, goal_source=Path(args.goal).name)
+        sources = [mapper.vertex(v).source for v in route.plan.path]
+    doc = {"path": route.plan.path, "sources": sources, "cost": route.plan.cost}
+    if args.json:
+        emit_json(doc)
+    else:
+        table([(i, v, s) for i, (v, s) in enumerate(zip(route.plan.path, sources, strict=True))],
+              ["step", "vertex", "source"])
+        print(f"cost {route.plan.cost:.4g} (sum of 1/inliers)")
+    return 0
+
+
+def _merge(args: argparse.Namespace) -> int:
+    cfg = load_config(args.config, args.overrides)
+    for p in (args.map_a, args.map_b):
+        if not Path(p).is_file():
+            raise MapFileError(f"{p}: no such map file")
+    res = merge_maps(args.map_a, args.map_b, args.out, cfg.vision, cfg.map,
+                     progress=lambda i, n: progress(f"[{i}/{n}] vertices of {args.map_b} inserted"))
+    doc = {"vertices": res.vertices, "features": res.features, "edges": res.edges, "cross_edges": res.cross_edges}
+    if args.json:
+        emit_json(doc)
+    else:
+        print(f"{args.out}: {res.vertices} vertices, {res.features} features, {res.edges} edges "
+              f"({res.cross_edges} join the two maps)")
+    return 0
+
+
+# drawing --------------------------------------------------------------------------------------
+
+CELL = 150  # px per vertex on the canvas side (before the sqrt)
+THUMB_MAX = 200  # above this many vertices, dots instead of thumbnails
+
+
+def _draw(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    with MapStore.open(args.map, readonly=True) as store:
+        vertices = [(int(r[0]), str(r[1])) for r in store.conn.execute("SELECT id, source FROM vertices ORDER BY id")]
+        edges = [(int(a), int(b), int(w)) for a, b, w in store.conn.execute("SELECT a, b, inliers FROM edges")]
+        thumbs = {v: store.thumbnail(v) for v, _ in vertices} if len(vertices) <= THUMB_MAX else {}
+    canvas = draw_graph(vertices, edges, thumbs)
+    if not cv2.imwrite(str(out), canvas):
+        raise InputFileError(f"{out}: cannot write the picture (check the directory and the .png suffix)")
+    print(f"{out}: {len(vertices)} vertices, {len(edges)} edges")
+    return 0
+
+
+def draw_graph(vertices: list[tuple[int, str]], edges: list[tuple[int, int, int]],
+               thumbs: dict[int, bytes | None]) -> NDArray[np.uint8]:
+    """The appearance graph: thumbnails at spring-layout positions, edges labelled with inliers."""
+    g = nx.Graph()
+    g.add_nodes_from(v for v, _ in vertices)
+    g.add_weighted_edges_from(edges)
+    n = max(1, len(vertices))
+    side = int(min(6000, max(900, CELL * math.sqrt(n) * 1.6)))
+    pos = nx.circular_layout(g) if n > 500 else nx.spring_layout(g, seed=0, k=2.0 / math.sqrt(n), iterations=200)
+    xy = np.array([pos[v] for v, _ in vertices]).reshape(-1, 2)
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    margin = 80
+    px = margin + (xy - lo) / np.maximum(hi - lo, 1e-9) * (side - 2 * margin)
+    at = {v: (int(px[i, 0]), int(px[i, 1])) for i, (v, _) in enumerate(vertices)}
+    canvas = np.full((side, side, 3), 255, np.uint8)
+    wmax = max((w for *_, w in edges), default=1)
+    for a, b, w in edges:
+        cv2.line(canvas, at[a], at[b], (160, 120, 60), 1 + int(4 * w / wmax), cv2.LINE_AA)
+    for a, b, w in edges:
+        mid = ((at[a][0] + at[b][0]) // 2, (at[a][1] + at[b][1]) // 2)
+        _label(canvas, str(w), mid, (30, 30, 200))
+    for v, _source in vertices:
+        x, y = at[v]
+        data = thumbs.get(v)
+        img = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR) if data else None
+        if img is None:
+            cv2.circle(canvas, (x, y), 6, (40, 40, 40), -1, cv2.LINE_AA)
+        else:
+            h, w = img.shape[:2]
+            x0 = int(np.clip(x - w // 2, 0, side - w))
+            y0 = int(np.clip(y - h // 2, 0, side - h))
+            canvas[y0:y0 + h, x0:x0 + w] = img
+            cv2.rectangle(canvas, (x0, y0), (x0 + w - 1, y0 + h - 1), (40, 40, 40), 1)
+        _label(canvas, str(v), (x, y - 44 if data else y - 10), (0, 0, 0))
+    _label(canvas, f"{len(vertices)} vertices, {len(edges)} edges (labels: inliers)", (side // 2, 24), (0, 0, 0))
+    return canvas
+
+
+def _label(canvas: NDArray[np.uint8], text: str, at: tuple[int, int], color: tuple[int, int, int]) -> None:
+    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
+    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
+    x, y = at[0] - tw // 2, at[1] + th // 2
+    cv2.rectangle(canvas, (x - 2, y - th - 2), (x + tw + 2, y + 3), (255, 255, 255), -1)
+    cv2.putText(canvas, text, (x, y), font, scale, color, thick, cv2.LINE_AA)

@@ -1,0 +1,86 @@
+"""Merging maps built by different robots (the paper's future work, Section VI).
+
+``merge_maps(A, B, OUT)`` copies A, then inserts B's vertices one by one into it with the same
+localization procedure the robot uses (paper IV-B): each of B's images is matched against the
+growing DB, its matched features become appearances of A's features, the rest new features,
+and edges are created to every vertex the RANSAC verification accepts, so places seen by both
+robots get joined. B's own edges are kept. Robots, cameras and sources of every vertex stay
+as they were recorded (features are stored in canonical zero-tilt coordinates, so the cameras
+may differ).
+"""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from onboard.config import MapConfig, VisionConfig
+from onboard.errors import MapFileError
+from onboard.vision.features import Features
+from onboard.vision.localize import Query
+from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import MapStore, camera_from_dict
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class MergeResult:
+    vertices: int
+    features: int
+    edges: int
+    cross_edges: int  # edges between a vertex of A and a vertex of B
+    vertex_map: dict[int, int]  # B's vertex id -> id in the merged map
+
+
+def merge_maps(a: str | Path, b: str | Path, out: str | Path, vision: VisionConfig | None = None,
+               map_cfg: MapConfig | None = None,
+               progress: Callable[[int, int], None] | None = None) -> MergeResult:
+    """Write OUT = A + B, B's vertices linked into A by localization; A and B are not changed."""
+    a, b, out = Path(a), Path(b), Path(out)
+    if out.exists():
+        raise MapFileError(f"{out}: already exists (choose another -o)")
+    if out.resolve() in (a.resolve(), b.resolve()):
+        raise MapFileError(f"{out}: the output must be a new file")
+    with MapStore.open(a, readonly=True) as src_a:
+        dst = sqlite3.connect(str(out))
+        try:
+            src_a.conn.backup(dst)
+        except sqlite3.Error as err:
+            raise MapFileError(f"{out}: cannot write ({err})") from err
+        finally:
+            dst.close()
+        meta = src_a.meta
+    store = MapStore.open(out)
+    mapper = Mapper(store, camera_from_dict(meta["camera"]), vision, str(meta["robot"]), map_cfg)
+    n_a = mapper.n_vertices
+    cross = 0
+    vertex_map: dict[int, int] = {}
+    try:
+        with MapStore.open(b, readonly=True) as src_b:
+            stored_b = src_b.load()
+            records = stored_b.vertices
+            for i, rec in enumerate(records):
+                apps, desc = src_b.vertex_appearances(rec)
+                feats = Features(apps.pixel.astype(np.float32), apps.scale.astype(np.float32),
+                                 apps.orientation.astype(np.float32), desc)
+                q = Query(feats, apps.canonical, rec.camera)
+                res = mapper.insert(q, rec.source, robot=rec.robot, thumbnail=src_b.thumbnail(rec.id))
+                if res.vertex is None:
+                    raise MapFileError(f"{b}: vertex {rec.id} has no features")
+                vertex_map[rec.id] = res.vertex
+                cross += sum(1 for v, _ in res.edges if v < n_a)
+                if progress is not None:
+                    progress(i + 1, len(records))
+            b_edges = [(vertex_map[x], vertex_map[y], w) for x, y, w in stored_b.edges]
+        mapper.add_edges(b_edges)
+        log.info("merged %s (%d vertices) and %s (%d vertices): %d edges join them", a, n_a, b,
+                 len(vertex_map), cross)
+        return MergeResult(mapper.n_vertices, mapper.n_features, mapper.n_edges, cross, vertex_map)
+    finally:
+        mapper.close()
