@@ -317,9 +317,9 @@ def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, fo
 
     def update(R: FloatArray, t: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        b1 = np.cross(t, helper)
+        b1 = skew(t) @ helper  # t x helper (np.cross is ~10x slower on 3-vectors)
         b1 /= np.linalg.norm(b1)
-        b2 = np.cross(t, b1)
+        b2 = skew(t) @ b1
         tn = t + p[3] * b1 + p[4] * b2
         return cv2.Rodrigues(p[:3])[0] @ R, tn / np.linalg.norm(tn)
 
