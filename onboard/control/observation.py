@@ -1,0 +1,152 @@
+"""What the four-stage servo sees each tick: the paper's error signals from one pair of views.
+
+Input: matched canonical zero-tilt coordinates of the *actual* view ``xa`` (this frame, through
+the actual robot's :meth:`~onboard.vision.camera.CameraModel.to_canonical`) and of the *desired*
+view ``xb`` (a map vertex, stored canonical, possibly from another robot with other intrinsics,
+tilt and height), the pan angle ``phi`` and the two-view geometry of those matches
+(:func:`~onboard.vision.geometry.estimate_essential`, computed here unless the caller has it).
+Because both sides are canonical, tilts and intrinsics drop out; pixel quantities are *level
+pixels of the actual camera* (``CameraModel.level_pixels``: canonical x times the actual fx), so
+gains and thresholds keep one unit whichever robot took the map.
+
+Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
+
+* ``e_au``: the actual epipole, the image of the desired camera centre in the actual view,
+  ``f c_x / c_z`` with ``c = TwoView.baseline_in_a``. ``e_du``: the desired epipole, the image of
+  the actual centre in the desired view, ``f t_x / t_z`` (``x_b = R x_a + t``). A height difference
+  only moves the vertical coordinates (see camera.py), so neither depends on it.
+* ``bearing``: direction of the desired camera seen from the *robot heading* (radians, + = left),
+  ``atan2(-c_x, c_z) + phi``; with ``phi = 0`` stage 1's ``e_au = -f tan(bearing)`` is the paper's.
+* ``yaw_error``: the actual camera's yaw minus the desired one's, from the epipoles:
+  ``atan(e_au/f) - atan(e_du/f)`` modulo pi. Stage 2's ``e_au - e_du`` is used in this angular
+  form, ``f tan(yaw_error)``: same zero and sign as the paper's difference where both epipoles are
+  finite, but it stays finite when the baseline is perpendicular to the optical axes and the
+  epipoles run off to infinity.
+* ``err_rot``: the same yaw error from the features alone, ``f tan(median(atan x_a - atan x_d))``
+  over the inliers (a yaw shifts every ray's azimuth ``atan x`` equally, whatever its elevation).
+  Exact for a pure rotation, so it is the error of stage 4, and of stage 2 when the baseline is
+  undefined (``no_baseline``: the camera is already at the goal position).
+* ``err_pix``: stage 3's Err_pix, *signed* so that ``u1 = -k3 Err_pix`` drives toward the goal.
+  The paper's Err_pix is the maximum horizontal disparity ``max |u_a - u_d|`` (kept as
+  ``err_pix_max``): unsigned, and with 1 px noise its floor is ~3.5 px (the largest of ~100
+  noisy differences), more than the disparity left 5 cm from the goal. Ours: translating the
+  camera by ``lam`` along the robot heading ``m = (sin phi, 0, cos phi)`` (camera frame) moves a
+  point of depth Z by ``du = lam g / Z`` with ``g = u m_z - f m_x`` (its horizontal offset from
+  the focus of expansion). So ``u_a - u_d = -lam g / Z`` and, depths being positive, *every*
+  inlier votes the same sign. ``Err_pix = sum((u_a - u_d) g) / sum(|g|)``: negative when the
+  goal is ahead, positive when it is behind, zero at the goal, noise averaged over the inliers.
+  This is what tells front from back in stage 3: the epipole cannot (it is the same point for a
+  goal ahead or behind) and the calibrated baseline direction becomes noise near the goal,
+  whereas the disparity vote stays decisive until the disparities themselves vanish.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.vision.camera import CameraModel
+from onboard.vision.geometry import RansacParams, TwoView, estimate_essential
+
+#: TwoView statuses the servo can act on; anything else is a lost view for that tick
+USABLE_STATUS = ("ok", "no_baseline")
+#: horizontal share of the unit baseline below which its ground direction is undefined: the
+#: cameras are (nearly) one above the other, i.e. at the goal position up to a height difference
+MIN_HORIZONTAL_BASELINE = 0.1
+
+NAN = float("nan")
+
+
+@dataclass(frozen=True)
+class ServoObservation:
+    """One tick's error signals (see the module docstring for each definition and sign)."""
+
+    t: float  # time of the frame (s, any monotonic time base)
+    phi: float  # pan angle from the pan unit (rad, + = left)
+    fx: float  # actual camera focal length: the pixel unit of every error below
+    matches: int
+    inliers: int
+    status: str  # TwoView.status
+    e_au: float = NAN  # actual epipole, level px (camera frame); inf at infinity, nan undefined
+    e_du: float = NAN  # desired epipole, level px
+    bearing: float = NAN  # desired camera seen from the robot heading, rad, + = left
+    yaw_error: float = NAN  # yaw_actual - yaw_desired from the epipoles, rad
+    horizontal_baseline: float = NAN  # |ground component| of the unit baseline
+    err_pix: float = NAN  # stage 3 Err_pix, signed (negative = goal ahead), px
+    err_pix_max: float = NAN  # the paper's max |u_a - u_d| over the inliers, px
+    err_rot: float = NAN  # yaw error from the feature azimuths, px (f tan)
+
+    @property
+    def usable(self) -> bool:
+        return self.status in USABLE_STATUS
+
+    @property
+    def baseline_defined(self) -> bool:
+        """Epipoles and bearing are meaningful: a calibrated baseline with a ground component."""
+        return self.status == "ok" and self.horizontal_baseline >= MIN_HORIZONTAL_BASELINE
+
+    @property
+    def e_diff(self) -> float:
+        """Stage 2's error e_au - e_du in its angular form f tan(yaw_error) (px)."""
+        return self.fx * math.tan(self.yaw_error)
+
+
+def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraModel, phi: float, t: float,
+            params: RansacParams, *, focal_b: float | None = None, two_view: TwoView | None = None) -> ServoObservation:
+    """Error signals from matched canonical coordinates (actual ``xa``, desired ``xb``, both (N, 2)).
+
+    ``camera`` is the *actual* robot's camera (its fx is the pixel unit); ``focal_b`` the desired
+    camera's focal length for the geometry's pixel thresholds (default: the actual one). Rows
+    with NaN (rays behind a level camera) are dropped before the estimate. Pass ``two_view`` when
+    it was already estimated on exactly these rows.
+    """
+    xa = np.asarray(xa, np.float64).reshape(-1, 2)
+    xb = np.asarray(xb, np.float64).reshape(-1, 2)
+    if len(xa) != len(xb):
+        raise ValueError(f"observe: {len(xa)} actual vs {len(xb)} desired coordinates; matches come in pairs")
+    if two_view is None:
+        keep = np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1)
+        xa, xb = xa[keep], xb[keep]
+        two_view = estimate_essential(xa, xb, params, camera.fx, focal_b)
+    elif len(two_view.inlier_mask) != len(xa):
+        raise ValueError("observe: two_view was estimated on other matches than xa/xb")
+    f = camera.fx
+    base = dict(t=t, phi=phi, fx=f, matches=two_view.matches, inliers=two_view.inliers, status=two_view.status)
+    if two_view.status not in USABLE_STATUS:
+        return ServoObservation(**base)  # type: ignore[arg-type]
+    mask = two_view.inlier_mask
+    ua = camera.level_pixels(xa[mask])[:, 0]
+    ud = camera.level_pixels(xb[mask])[:, 0]
+    base.update(_feature_errors(ua, ud, f, phi))
+    c, tb = two_view.baseline_in_a, two_view.t
+    if two_view.status == "ok" and c is not None and tb is not None:
+        base.update(_epipole_errors(c, tb, f, phi))
+    return ServoObservation(**base)  # type: ignore[arg-type]
+
+
+def _feature_errors(ua: NDArray[np.float64], ud: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:
+    """err_pix (signed, FOE-weighted), err_pix_max (paper) and err_rot from inlier level pixels."""
+    du = ua - ud
+    g = ua * math.cos(phi) - f * math.sin(phi)  # horizontal offset from the focus of expansion
+    wsum = float(np.abs(g).sum())
+    err_pix = float((du * g).sum() / wsum) if wsum > 0.0 else 0.0
+    d_az = float(np.median(np.arctan(ua / f) - np.arctan(ud / f)))
+    return {"err_pix": err_pix, "err_pix_max": float(np.abs(du).max()), "err_rot": f * math.tan(d_az)}
+
+
+def _epipole_errors(c: NDArray[np.float64], tb: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:
+    """e_au, e_du, bearing, yaw_error from the cheirality-resolved baseline directions."""
+    cx, cz = float(c[0]), float(c[2])
+    tx, tz = float(tb[0]), float(tb[2])
+    horizontal = math.hypot(cx, cz) / max(float(np.linalg.norm(c)), 1e-300)
+    e_au = f * cx / cz if cz != 0.0 else math.copysign(math.inf, cx)
+    e_du = f * tx / tz if tz != 0.0 else math.copysign(math.inf, tx)
+    bearing = math.atan2(-cx, cz) + phi
+    bearing = math.atan2(math.sin(bearing), math.cos(bearing))
+    # epipoles are points: their azimuths are defined modulo pi
+    yaw = math.atan2(cx, cz) - math.atan2(tx, tz)
+    yaw = math.atan(math.tan(yaw)) if abs(math.cos(yaw)) > 1e-12 else math.pi / 2
+    return {"e_au": e_au, "e_du": e_du, "bearing": bearing, "yaw_error": yaw, "horizontal_baseline": horizontal}
