@@ -23,6 +23,7 @@ COMMAND_MODULES = (
     "onboard.cli.sim_cmd",
     "onboard.cli.device_cmd",
     "onboard.cli.run_cmd",
+    "onboard.cli.plot_cmd",
     "onboard.cli.bench_cmd",
 )
 

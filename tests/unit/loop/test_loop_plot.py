@@ -1,0 +1,87 @@
+"""``onboard plot``: a picture from a run log, and exit 2 with the file named for bad input."""
+
+from __future__ import annotations
+
+import math
+import sys
+from pathlib import Path
+
+import pytest
+
+from onboard.cli import main
+from onboard.runlog import RunEnd, RunHeader, RunLogWriter, TickEntry, TickRecord, read_runlog
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def fig6_like_log(path: Path, truncate: bool = False) -> None:
+    """Four stages of the servo with errors decaying to zero, odometry along a quarter circle."""
+    with RunLogWriter(path, RunHeader(mode="navigate", clock="sim", rate_hz=10.0,
+                                      robot={"kind": "create2", "name": "create"})) as w:
+        for n in range(80):
+            stage = str(1 + n // 20)
+            k = n % 20
+            decay = 30.0 * math.exp(-0.3 * k)
+            w.write_tick(TickEntry(
+                n=n, t=n * 0.1, dt=0.1,
+                record=TickRecord(stage=stage, e_au=decay if stage == "1" else 0.0,
+                                  e_du=0.0 if stage == "1" else -decay if stage == "2" else 0.0,
+                                  Err_pix=decay if stage in "34" else None, phi=0.2 * math.exp(-0.3 * k),
+                                  u1=0.01 * decay, u2=-0.01 * decay, u3=0.0, x=math.cos(n / 50), y=math.sin(n / 50),
+                                  theta=n / 50, vertex=3, matches=120),
+                timings_ms={"grab": 1.0, "perceive": 11.0 + (n % 7)}, tick_ms=13.0 + (n % 7), overrun=n == 40))
+        w.write_end(RunEnd(reason="goal reached", ok=True, ticks=80, overruns=1, duration_s=8.0))
+    if truncate:
+        with path.open("a") as f:
+            f.write('{"type":"tick","n":80,"t":8.')
+
+
+def test_plot_writes_a_png(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "run.jsonl"
+    fig6_like_log(log, truncate=True)
+    out = tmp_path / "pics" / "run.png"
+    assert main(["plot", str(log), "-o", str(out)]) == 0
+    assert out.read_bytes()[:8] == PNG_MAGIC and out.stat().st_size > 20_000
+    assert "80 ticks" in capsys.readouterr().out
+
+
+def test_stage_changes_are_found_where_the_stage_changes(tmp_path: Path) -> None:
+    from onboard.cli.plot_cmd import _stage_changes
+
+    path = tmp_path / "run.jsonl"
+    fig6_like_log(path)
+    log = read_runlog(path)
+    changes = _stage_changes(log, [e.t for e in log.ticks])
+    assert [(round(t, 6), s) for t, s in changes] == [(2.0, "2"), (4.0, "3"), (6.0, "4")]
+
+
+def test_json_summary(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    log = tmp_path / "run.jsonl"
+    fig6_like_log(log)
+    assert main(["plot", str(log), "-o", str(tmp_path / "a.png"), "--json"]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["ticks"] == 80 and doc["end"] == {"reason": "goal reached", "ok": True} and not doc["truncated"]
+
+
+@pytest.mark.parametrize("content", [None, "not json at all\n{}\n", '{"type":"header","mode":"map","clock":"sim",'
+                                     '"rate_hz":10}\n'])
+def test_bad_run_logs_exit_2_naming_the_file(tmp_path: Path, capsys: pytest.CaptureFixture[str],
+                                             content: str | None) -> None:
+    log = tmp_path / "run.jsonl"
+    if content is not None:
+        log.write_text(content)
+    assert main(["plot", str(log), "-o", str(tmp_path / "out.png")]) == 2
+    err = capsys.readouterr().err
+    assert str(log) in err and "Traceback" not in err
+    assert not (tmp_path / "out.png").exists()
+
+
+def test_missing_matplotlib_exits_2_with_the_install_hint(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    log = tmp_path / "run.jsonl"
+    fig6_like_log(log)
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    assert main(["plot", str(log), "-o", str(tmp_path / "out.png")]) == 2
+    assert "pip install onboard[plot]" in capsys.readouterr().err
