@@ -232,8 +232,8 @@ def _rays(camera: CameraModel, r_rel_bytes: bytes) -> _Rays:
     if camera.has_distortion:
         # tight iterations: the render must invert CameraModel.to_pixels (cv2.projectPoints) exactly
         criteria = (cv2.TERM_CRITERIA_COUNT | cv2.TERM_CRITERIA_EPS, 100, 1e-12)
-        norm = cv2.undistortPointsIter(pix.reshape(-1, 1, 2), camera.K, np.asarray(camera.distortion),
-                                       None, None, criteria).reshape(-1, 2)
+        norm = cv2.undistortPoints(pix.reshape(-1, 1, 2), camera.K, np.asarray(camera.distortion),
+                                   R=None, P=None, criteria=criteria).reshape(-1, 2)
     else:
         norm = np.column_stack(((pix[:, 0] - camera.cx) / camera.fx, (pix[:, 1] - camera.cy) / camera.fy))
     d = np.column_stack((norm, np.ones(len(norm)))) @ r_rel.T

@@ -34,7 +34,7 @@ FloatArray = NDArray[np.float64]
 U8 = NDArray[np.uint8]
 
 WALL_TEXELS_PER_M = 256.0
-FLOOR_TEXELS_PER_M = 128.0
+FLOOR_TEXELS_PER_M = 192.0
 #: number of halvings kept (level 4 = 1/16: a 256 texel/m wall seen from 14 m with fx 300)
 MIP_LEVELS = 4
 #: border around every texture region, in level-0 texels: 2 texels at the coarsest level

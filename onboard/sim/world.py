@@ -201,7 +201,8 @@ class World:
         route = [corners[0]]
         for (ax, ay), (bx, by) in itertools.pairwise(corners):
             n = max(1, math.ceil(math.hypot(bx - ax, by - ay) / spacing))
-            route.extend((ax + (bx - ax) * k / n, ay + (by - ay) * k / n) for k in range(1, n + 1))
+            route.extend((ax + (bx - ax) * k / n, ay + (by - ay) * k / n) for k in range(1, n))
+            route.append((bx, by))
         return route
 
     def ray_cast(self, x: float, y: float, angles: NDArray[np.floating] | Sequence[float],
