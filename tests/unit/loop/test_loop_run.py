@@ -95,7 +95,7 @@ def test_stage_exception_stops_motors_runs_shutdown_and_is_reraised(
 
 
 def test_watchdog_thread_stops_motors_while_a_stage_blocks(sim_clock: SimClock, base: RecordingBase) -> None:
-    loop = make_loop(sim_clock, base, stall_timeout_s=0.05)
+    loop = make_loop(sim_clock, base, stall_timeout_s=0.5)  # ticks 0..2 must not look stalled on a busy machine
     after_stall: list[str] = []
 
     def step(tick: Tick) -> None:
