@@ -300,12 +300,12 @@ class Loop:
             raise RuntimeError("a Loop runs once; make a new one")
         self._ran = True
         clock = self.clock
+        failure: BaseException | None = None
+        self._watchdog.start()
         t0 = self._t0 = clock.now()
         prev_t = t0 - self.period
         slot = 0
         next_status = t0
-        failure: BaseException | None = None
-        self._watchdog.start()
         try:
             while self._stop_reason is None:
                 now = clock.now()
