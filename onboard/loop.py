@@ -46,6 +46,7 @@ import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -224,7 +225,8 @@ class Loop:
     and more than once (``MobileBase.stop``). The loop takes ownership of ``runlog`` (writes the
     tick lines and the end line, closes it). With a ``notifier`` it sends READY=1 after the first
     tick (drivers are open and the first frame arrived), WATCHDOG=1 from the loop thread each tick,
-    STATUS= every ``status_period_s`` and STOPPING=1 at the end. ``status`` gives the
+    STATUS= every ``status_period_s`` of real time (also on a simulated clock: it is for people
+    and for systemd) and STOPPING=1 at the end. ``status`` gives the
     application's part of the status line (e.g. "vertex 12/40, 8123 features"); ``on_status``
     receives each full status line (the CLI prints it).
     """
@@ -262,9 +264,11 @@ class Loop:
         self._error: str | None = None
 
     @classmethod
-    def from_config(cls, control: ControlConfig, **kwargs: object) -> Loop:
+    def from_config(cls, control: ControlConfig, *, clock: Clock, emergency_stop: Callable[[], None],
+                    **kwargs: Any) -> Loop:
         """A loop at ``control.loop_hz`` with the watchdog at ``control.stall_timeout_s``."""
-        return cls(control.loop_hz, stall_timeout_s=control.stall_timeout_s, **kwargs)  # type: ignore[arg-type]
+        return cls(control.loop_hz, clock=clock, emergency_stop=emergency_stop,
+                   stall_timeout_s=control.stall_timeout_s, **kwargs)
 
     # control -------------------------------------------------------------------------------------
 
@@ -305,7 +309,7 @@ class Loop:
         t0 = self._t0 = clock.now()
         prev_t = t0 - self.period
         slot = 0
-        next_status = t0
+        next_status = time.monotonic()
         try:
             while self._stop_reason is None:
                 now = clock.now()
@@ -320,9 +324,9 @@ class Loop:
                     if tick.n == 0:
                         self._notifier.ready(f"running at {self.rate_hz:g} Hz")
                     self._notifier.watchdog()
-                if (self._on_status is not None or self._notifier is not None) and clock.now() >= next_status:
+                if (self._on_status is not None or self._notifier is not None) and time.monotonic() >= next_status:
                     self._emit_status()
-                    next_status = clock.now() + self._status_period_s
+                    next_status = time.monotonic() + self._status_period_s
                 if self._stop_reason is not None:
                     break
                 slot += 1

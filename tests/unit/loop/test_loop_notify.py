@@ -121,15 +121,15 @@ def test_loop_sends_ready_after_the_first_tick_then_watchdog_status_stopping(rec
             seen_before_first_tick.append(receiver.take(0))
 
     loop = Loop(10.0, clock=clock, emergency_stop=base.stop, stall_timeout_s=1.0, max_seconds=2.5,
-                notifier=Notifier(receiver.path, watchdog_s=1e-9), status=lambda: "vertex 7")
+                notifier=Notifier(receiver.path, watchdog_s=1e-9), status=lambda: "vertex 7", status_period_s=0.0)
     loop.add_shutdown(base.close, "base")
     loop.run(step)
-    msgs = receiver.take(1 + 25 + 3 + 1)
+    msgs = receiver.take(1 + 25 + 25 + 1)
     assert seen_before_first_tick == [[]]  # nothing until drivers gave a first tick
     assert msgs[0] == "READY=1\nSTATUS=running at 10 Hz"
     assert msgs.count("WATCHDOG=1") == 25
     statuses = [m for m in msgs if m.startswith("STATUS=vertex 7 | ")]
-    assert len(statuses) == 3  # t = 0, 1, 2 s of the simulated clock
+    assert len(statuses) == 25  # status_period_s=0: every tick
     assert msgs[-1] == "STOPPING=1\nSTATUS=stopping: max_seconds 2.5 reached"
 
 

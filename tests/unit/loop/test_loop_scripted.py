@@ -82,3 +82,31 @@ def test_bad_scripts_name_the_file_row_and_value(tmp_path: Path, name: str, text
     with pytest.raises(InputFileError, match=message) as info:
         load_script(path)
     assert str(path) in str(info.value)
+
+
+def test_a_script_drives_the_loop_unattended_and_ends_the_run(tmp_path: Path) -> None:
+    from loop_helpers import RecordingBase
+
+    from onboard.loop import Loop, Tick
+
+    path = write(tmp_path, "map-run.csv", "duration,v,omega\n1.0,0.05,0\n0.5,0,0.2\n")
+    clock = SimClock()
+    base = RecordingBase(clock)
+    teleop = ScriptedTeleop.from_file(path)
+    loop = Loop(10.0, clock=clock, emergency_stop=base.stop, stall_timeout_s=1.0, max_seconds=60.0)
+    loop.add_shutdown(base.close, "base")
+    sent: list[tuple[float, float]] = []
+
+    def step(tick: Tick) -> None:
+        with tick.stage("teleop"):
+            cmd = teleop.command(tick.t)
+            if teleop.done:
+                loop.stop(teleop.reason or "teleop done")
+        with tick.stage("command"):
+            sent.append(base.drive(*(cmd or (0.0, 0.0))))
+
+    report = loop.run(step)
+    assert report.reason == f"script {path} ended" and report.ticks == 16
+    assert [round(v, 6) for v, _ in sent[:10]] == [0.0] + [0.05] * 9  # ramped by max_accel from rest
+    assert [round(w, 6) for _, w in sent[10:15]] == [0.2] * 5 and sent[-1] == pytest.approx((0.0, 0.0))
+    assert base.kinds()[-2:] == ["stop", "close"]
