@@ -257,6 +257,7 @@ class Loop:
         self._stop_reason: str | None = None
         self._ran = False
         self._t0: float | None = None
+        self._t_end: float | None = None
         self._ticks = 0
         self._overruns = 0
         self._reason = "running"
@@ -288,7 +289,8 @@ class Loop:
 
     def report(self) -> LoopReport:
         """Counts and per-stage timing so far (also after the run ended)."""
-        duration = 0.0 if self._t0 is None else self.clock.now() - self._t0
+        end = self.clock.now() if self._t_end is None else self._t_end
+        duration = 0.0 if self._t0 is None else end - self._t0
         return LoopReport(
             ticks=self._ticks, overruns=self._overruns, duration_s=duration,
             rate_hz=self._ticks / duration if duration > 0 else 0.0,
@@ -384,12 +386,20 @@ class Loop:
             except Exception:
                 log.exception("status text failed")
         if self._on_status is not None:
-            self._on_status(line)
+            try:
+                self._on_status(line)
+            except Exception:  # e.g. the SSH terminal went away: not a reason to stop the robot
+                log.exception("status output failed")
         if self._notifier is not None:
             self._notifier.status(line)
 
     def _finish(self, failure: BaseException | None) -> None:
-        """Stop everything, in order: watchdog, motors, shutdown callbacks, run log."""
+        """Stop everything, in order: motors, watchdog, shutdown callbacks, run log."""
+        self._t_end = self.clock.now()
+        try:
+            self._emergency_stop()
+        except Exception:
+            log.exception("emergency stop at shutdown failed")
         self._watchdog.stop()
         if failure is None:
             self._reason = self._stop_reason or "stopped"
@@ -403,10 +413,6 @@ class Loop:
             self._reason, self._ok, self._error = "error", False, f"{type(failure).__name__}: {failure}"
         if self._notifier is not None:
             self._notifier.stopping(f"stopping: {self._reason}")
-        try:
-            self._emergency_stop()
-        except Exception:
-            log.exception("emergency stop at shutdown failed")
         first_error: BaseException | None = None
         for name, fn in reversed(self._shutdown):
             try:

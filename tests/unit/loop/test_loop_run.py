@@ -248,3 +248,19 @@ def test_bad_rates_are_rejected(sim_clock: SimClock, base: RecordingBase) -> Non
         make_loop(sim_clock, base, rate_hz=0.0)
     with pytest.raises(ValueError, match="watchdog timeout"):
         make_loop(sim_clock, base, stall_timeout_s=0.0)
+
+
+def test_a_bump_reported_by_the_step_ends_the_run_as_a_safety_stop(sim_clock: SimClock, base: RecordingBase) -> None:
+    loop = make_loop(sim_clock, base)
+
+    def step(tick: Tick) -> None:
+        with tick.stage("command"):
+            base.drive(0.2, 0.0)
+        if tick.n == 4:  # what the app does when base.sensors().hazard is set
+            raise SafetyStop("bump: robot.port /dev/robot/base-create reported bump_left")
+
+    with pytest.raises(SafetyStop, match="bump"):
+        loop.run(step)
+    report = loop.report()
+    assert report.reason == "safety" and not report.ok and report.ticks == 4
+    assert base.kinds()[-1] == "stop" and report.duration_s == pytest.approx(0.4, abs=1e-12)
