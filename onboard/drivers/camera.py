@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import os
+import threading
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -71,7 +72,7 @@ class V4L2Camera(Camera):
         self.frame_timeout_s = frame_timeout_s
         self._frame: Frame | None = None
         self._seq = 0
-        self._opened_t = clock()
+        self._first = threading.Event()
         source, api = _source(self.device)
         self._cap = cv2.VideoCapture(source, api)
         if not self._cap.isOpened():
@@ -99,18 +100,23 @@ class V4L2Camera(Camera):
             return
         self._seq += 1
         self._frame = Frame(image=np.ascontiguousarray(image, dtype=np.uint8), timestamp=self.clock(), seq=self._seq)
+        self._first.set()
 
     def latest(self) -> Frame:
+        """The newest frame. Threaded, the first call waits (real time) up to the frame timeout."""
         self.check()
+        if self._frame is None and self._threaded:
+            self._first.wait(self.frame_timeout_s)
+            self.check()
         frame = self._frame
         now = self.clock()
-        last = frame.timestamp if frame is not None else self._opened_t
-        if now - last > self.frame_timeout_s:
-            what = "no frame yet" if frame is None else "no new frame"
-            raise DriverTimeout(f"{self.where}: {what} for {now - last:.1f} s (camera.frame_timeout_s = "
-                                f"{self.frame_timeout_s}): unplugged? {camera_hint(self.device)}")
         if frame is None:
-            raise DriverTimeout(f"{self.where}: no frame yet")
+            raise DriverTimeout(f"{self.where}: no frame yet (camera.frame_timeout_s = {self.frame_timeout_s}): "
+                                f"{camera_hint(self.device)}")
+        if now - frame.timestamp > self.frame_timeout_s:
+            raise DriverTimeout(f"{self.where}: no new frame for {now - frame.timestamp:.1f} s "
+                                f"(camera.frame_timeout_s = {self.frame_timeout_s}): unplugged? "
+                                f"{camera_hint(self.device)}")
         return frame
 
     def _close_hook(self) -> None:

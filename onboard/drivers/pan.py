@@ -119,8 +119,8 @@ class SimPanServo(PanUnit):
         v_want = math.copysign(v_max, err)
         v_new = self._vel + max(-a * h, min(a * h, v_want - self._vel))
         step = (self._vel + v_new) / 2.0 * h
-        if abs(step) >= abs(err) and err * step >= 0 and abs(v_new) <= a * h * 2:
-            self._angle, self._vel = self._target, 0.0  # arrived
+        if abs(step) >= abs(err) and err * step >= 0:
+            self._angle, self._vel = self._target, 0.0  # arrived (never overshoot)
             return
         self._angle += step
         self._vel = v_new

@@ -110,6 +110,10 @@ class SimRobot(ABC):
         """(left, right) wheel speeds in m/s the robot is driving at now."""
 
     @abstractmethod
+    def set_bump(self, left: bool = False, right: bool = False) -> None:
+        """Press (True) or release the left / right side of the bumper; held until changed."""
+
+    @abstractmethod
     def _feed(self, data: bytes) -> None:
         """Protocol parsing and immediate replies."""
 
