@@ -8,6 +8,8 @@
   pairs whose visible surfaces share no 20 cm cell are *different places* (ground truth from
   :func:`onboard.sim.render.surface`). A distinctive world has many matches for the same place,
   few for different places, and recognises each nearby view's own reference by match count.
+  The same pairs are then verified as the map does (essential matrix by RANSAC, the default
+  ``vision`` settings): *false verifications* are different-place pairs that would pass.
 """
 
 from __future__ import annotations
@@ -26,14 +28,14 @@ from onboard.sim.render import render, surface
 from onboard.sim.textures import world_atlas
 from onboard.sim.world import World, default_world
 from onboard.vision.camera import CameraModel
-from onboard.vision.features import FeatureExtractor, match_ratio
+from onboard.vision.features import FeatureExtractor, Features, match_ratio
+from onboard.vision.geometry import RansacParams
+from onboard.vision.pairs import pair_geometry
 
 #: robot footprint radius used for random poses, m
 ROBOT_RADIUS_M = 0.2
 #: size of the surface cells that decide whether two views see the same place, m
 CELL_M = 0.2
-#: ratio-test matches from which a pair would pass the default vision.min_inliers
-MATCH_THRESHOLD = 20
 #: a plausible webcam: slight optics blur and sensor noise (features and distinctiveness use it)
 WEBCAM_NOISE, WEBCAM_BLUR = 2.0, 0.7
 
@@ -78,22 +80,36 @@ def distinctiveness(world: World, camera: CameraModel, mount: MountConfig, views
         a = rng.uniform(-math.pi, math.pi)
         near = (x + 0.15 * math.cos(a), y + 0.15 * math.sin(a), th + math.radians(rng.choice([-8.0, 8.0])))
         pose = camera_pose(x, y, th, mount)
-        refs.append(extractor.extract(_webcam(world, camera, pose, rng)).descriptors)
-        nears.append(extractor.extract(_webcam(world, camera, camera_pose(*near, mount), rng)).descriptors)
+        refs.append(extractor.extract(_webcam(world, camera, pose, rng)))
+        nears.append(extractor.extract(_webcam(world, camera, camera_pose(*near, mount), rng)))
         cells.append(_cells(world, camera, pose))
-    matches = np.array([[len(match_ratio(n, r)[0]) for r in refs] for n in nears])
+    matches = np.array([[len(match_ratio(n.descriptors, r.descriptors)[0]) for r in refs] for n in nears])
+    params = RansacParams()
+    verified = np.array([[_inliers(n, r, camera, params) for r in refs] for n in nears])  # 0 = failed
     shared = np.array([[len(ci & cj) for cj in cells] for ci in cells])
     same = np.diag(matches).astype(np.float64)
     different = matches[(shared == 0)].astype(np.float64)
+    same_v = np.diag(verified).astype(np.float64)
+    different_v = verified[(shared == 0)]
     return {
         "views": views,
         "same_place_matches": _stats(same),
         "different_place_matches": _stats(different) | {"max": int(different.max()) if len(different) else 0},
         "different_pairs": len(different),
-        "different_pairs_over_threshold": int((different >= MATCH_THRESHOLD).sum()),
-        "match_threshold": MATCH_THRESHOLD,
+        "different_pairs_with_min_inliers_matches": int((different >= params.min_inliers).sum()),
         "top1_recognition": float(np.mean(np.argmax(matches, axis=1) == np.arange(views))),
+        "same_place_verified_inliers": _stats(same_v),
+        "false_verifications": int((different_v >= params.min_inliers).sum()),
+        "min_inliers": params.min_inliers,
+        "top1_recognition_verified": float(np.mean(np.argmax(verified, axis=1) == np.arange(views))),
     }
+
+
+def _inliers(a: Features, b: Features, camera: CameraModel, params: RansacParams) -> int:
+    """Inliers of the essential matrix between two views; 0 unless the estimate is ok (which
+    needs ``params.min_inliers``), as when the map verifies a localization."""
+    tv = pair_geometry(a, b, params, 0.8, camera, camera).two_view
+    return tv.inliers if tv.ok else 0
 
 
 def _webcam(world: World, camera: CameraModel, pose: CameraPose, rng: np.random.Generator) -> NDArray[np.uint8]:

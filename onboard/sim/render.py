@@ -223,10 +223,9 @@ def _face_lut(world: World, cx: float, cy: float, yaw: float, rays: _Rays) -> ND
     return np.asarray(sequence[np.searchsorted(bounds, centres)], dtype=np.intp)
 
 
-@lru_cache(maxsize=16)
-def _rays(camera: CameraModel, r_rel_bytes: bytes) -> _Rays:
-    """Every pixel's ray in the level frame of its own heading (x right, y down, z forward)."""
-    r_rel = np.frombuffer(r_rel_bytes, dtype=np.float64).reshape(3, 3)
+@lru_cache(maxsize=8)
+def _camera_rays(camera: CameraModel) -> NDArray[np.float64]:
+    """(N, 3) rays (x, y, 1) of every pixel in the camera's own frame, row by row."""
     u, v = np.meshgrid(np.arange(camera.width, dtype=np.float64), np.arange(camera.height, dtype=np.float64))
     pix = np.column_stack((u.ravel(), v.ravel()))
     if camera.has_distortion:
@@ -236,7 +235,14 @@ def _rays(camera: CameraModel, r_rel_bytes: bytes) -> _Rays:
                                    R=None, P=None, criteria=criteria).reshape(-1, 2)
     else:
         norm = np.column_stack(((pix[:, 0] - camera.cx) / camera.fx, (pix[:, 1] - camera.cy) / camera.fy))
-    d = np.column_stack((norm, np.ones(len(norm)))) @ r_rel.T
+    return np.column_stack((norm, np.ones(len(norm))))
+
+
+@lru_cache(maxsize=16)
+def _rays(camera: CameraModel, r_rel_bytes: bytes) -> _Rays:
+    """Every pixel's ray in the level frame of its own heading (x right, y down, z forward)."""
+    r_rel = np.frombuffer(r_rel_bytes, dtype=np.float64).reshape(3, 3)
+    d = _camera_rays(camera) @ r_rel.T
     h = np.maximum(np.hypot(d[:, 0], d[:, 2]), 1e-12)
     beta = np.arctan2(-d[:, 0], d[:, 2])
     slope = -d[:, 1] / h

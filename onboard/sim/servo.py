@@ -142,32 +142,41 @@ def _random_camera(rng: np.random.Generator) -> CameraModel:
 
 
 def make_scenario(rng: np.random.Generator, cfg: Config, *, tilt_deg: float | None = None,
-                  pan_deg: float | None = None, start_phi_deg: float | None = None) -> Scenario:
-    """A random scene as in Section V-A; ``tilt_deg``/``pan_deg`` fix the tilt and pan difference
-    (desired minus actual), ``start_phi_deg`` the robot's initial pan (default random +-30)."""
+                  pan_deg: float | None = None, start_phi_deg: float | None = None,
+                  start_at: tuple[float, float] | None = None) -> Scenario:
+    """A random scene as in Section V-A.
+
+    ``tilt_deg``/``pan_deg`` fix the tilt and pan (yaw) difference desired minus actual (default
+    random +-25 degrees), ``start_phi_deg`` the robot's initial pan (default random +-30), and
+    ``start_at = (distance_m, direction_deg)`` the actual camera's ground position relative to
+    the desired camera (direction CCW from its optical axis: 180 = straight behind it); default
+    random, 0.5-2.5 m in any direction with enough overlap.
+    """
     base = UnicycleParams.from_config(cfg)
     for _ in range(MAX_SCENE_ATTEMPTS):
         tilt_a = math.radians(rng.uniform(-15.0, 15.0))
         tilt_d = tilt_a + math.radians(tilt_deg if tilt_deg is not None else rng.uniform(-25.0, 25.0))
         robot = replace(base, tilt_rad=tilt_a, height_m=rng.uniform(0.2, 0.6))
         actual_camera = replace(CameraModel.from_config(cfg.camera), tilt_rad=tilt_a, height_m=robot.height_m)
-        desired_camera = replace(_random_camera(rng), tilt_rad=tilt_d)
         desired = CameraPose(0.0, 0.0, rng.uniform(0.2, 1.2), rng.uniform(-math.pi, math.pi), tilt_d)
-        desired_camera = replace(desired_camera, height_m=desired.height_m)
+        desired_camera = replace(_random_camera(rng), tilt_rad=tilt_d, height_m=desired.height_m)
         points = _points_in_view(rng, desired, desired_camera)
         _, at_goal = project(points, replace(desired, height_m=robot.height_m, tilt_rad=tilt_a), actual_camera)
         if at_goal.sum() < GOAL_POINTS:
             continue
         pan = math.radians(pan_deg if pan_deg is not None else rng.uniform(-25.0, 25.0))
-        for _ in range(MAX_SCENE_ATTEMPTS):
-            r, a = rng.uniform(*START_DISTANCE_M), rng.uniform(-math.pi, math.pi)
+        for _ in range(1 if start_at is not None else MAX_SCENE_ATTEMPTS):
+            if start_at is not None:
+                r, a = start_at[0], desired.yaw + math.radians(start_at[1])
+            else:
+                r, a = rng.uniform(*START_DISTANCE_M), rng.uniform(-math.pi, math.pi)
             pose = CameraPose(r * math.cos(a), r * math.sin(a), robot.height_m, desired.yaw - pan, tilt_a)
             _, seen = project(points, pose, actual_camera)
             if seen.mean() >= MIN_OVERLAP:
                 phi0 = math.radians(start_phi_deg if start_phi_deg is not None else rng.uniform(-30.0, 30.0))
                 start = state_for_camera(pose.x, pose.y, pose.yaw, phi0, robot)
                 return Scenario(points, desired, desired_camera, actual_camera, robot, start)
-    raise RuntimeError("no scene with enough common points found; the scene constants are inconsistent")
+    raise ValueError("no random scene gives the two views enough common points for these settings")
 
 
 def _points_in_view(rng: np.random.Generator, pose: CameraPose, camera: CameraModel) -> FloatArray:

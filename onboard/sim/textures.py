@@ -19,6 +19,7 @@ the right of level 0. A continuous level-0 coordinate c maps to level k as
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import string
 from dataclasses import dataclass
@@ -81,9 +82,15 @@ class TextureAtlas:
                           c:c + _texels(length, self.wall_density)]
 
 
-@lru_cache(maxsize=4)
+@lru_cache(maxsize=2)
 def world_atlas(world: World) -> TextureAtlas:
-    """The texture atlas of ``world`` (generated once per process, deterministic by seed)."""
+    """The texture atlas of ``world`` (generated once per process, deterministic by seed).
+
+    A world with marks reuses the atlas of the same world without them and repaints only the
+    marked faces (the result equals :func:`build_atlas`).
+    """
+    if world.marks:
+        return _repaint_marked(world_atlas(dataclasses.replace(world, marks=())), world)
     return build_atlas(world)
 
 
@@ -91,9 +98,6 @@ def build_atlas(world: World) -> TextureAtlas:
     """Paint every face, the floor and the ceiling of ``world`` and pack them with mip levels."""
     dens, fdens = WALL_TEXELS_PER_M, FLOOR_TEXELS_PER_M
     tex_h = _texels(world.wall_height, dens)
-    marks_by_face: dict[int, list[Mark]] = {}
-    for m in world.marks:
-        marks_by_face.setdefault(m.face, []).append(m)
     # shelf packing: faces left to right, a new shelf when the row is full
     placements: list[tuple[int, int]] = []
     x = y = 0
@@ -115,29 +119,50 @@ def build_atlas(world: World) -> TextureAtlas:
     ceil_xy = (_align(fw + 2 * PAD), y)
     rows = _align(y + fh + 2 * PAD)
     level0 = np.zeros((rows, ATLAS_WIDTH), np.uint8)
-    for i, (f, (px, py)) in enumerate(zip(world.faces, placements, strict=True)):
-        rng = np.random.default_rng([world.seed, 1, i])
-        tex = wall_texture(rng, f, tex_h, dens)
-        for m in marks_by_face.get(i, []):
-            paint_mark(tex, m, dens, world.wall_height)
-        _blit(level0, tex, px, py)
+    for i, (px, py) in enumerate(placements):
+        _blit(level0, _face_texture(world, i), px, py)
     _blit(level0, floor_texture(np.random.default_rng([world.seed, 2]), fh, fw, fdens), *floor_xy)
     _blit(level0, ceiling_texture(np.random.default_rng([world.seed, 3]), fh, fw, fdens), *ceil_xy)
-    # mip chain, levels 1.. stacked to the right of level 0
-    atlas = np.zeros((rows, ATLAS_WIDTH + ATLAS_WIDTH // 2), np.uint8)
-    atlas[:, :ATLAS_WIDTH] = level0
+    face_origin = np.array([(px + PAD, py + PAD) for px, py in placements], dtype=np.float64).reshape(-1, 2)
+    image, level_origin = _with_mips(level0)
+    return TextureAtlas(
+        image=image, wall_density=dens, floor_density=fdens, face_origin=face_origin,
+        floor_origin=(floor_xy[0] + PAD, floor_xy[1] + PAD), ceiling_origin=(ceil_xy[0] + PAD, ceil_xy[1] + PAD),
+        level_origin=level_origin, level0_shape=(rows, ATLAS_WIDTH))
+
+
+def _face_texture(world: World, face: int) -> U8:
+    """The texture of one face, its marks painted on."""
+    tex = wall_texture(np.random.default_rng([world.seed, 1, face]), world.faces[face],
+                       _texels(world.wall_height, WALL_TEXELS_PER_M), WALL_TEXELS_PER_M)
+    for m in world.marks:
+        if m.face == face:
+            paint_mark(tex, m, WALL_TEXELS_PER_M, world.wall_height)
+    return tex
+
+
+def _repaint_marked(base: TextureAtlas, world: World) -> TextureAtlas:
+    level0 = base.level_image(0).copy()
+    for face in sorted({m.face for m in world.marks}):
+        c, r = (int(v) - PAD for v in base.face_origin[face])
+        _blit(level0, _face_texture(world, face), c, r)
+    image, _ = _with_mips(level0)
+    return dataclasses.replace(base, image=image)
+
+
+def _with_mips(level0: U8) -> tuple[U8, FloatArray]:
+    """Level 0 with MIP_LEVELS box-filtered halvings stacked to its right, and each level's origin."""
+    rows, cols = level0.shape
+    atlas = np.zeros((rows, cols + cols // 2), np.uint8)
+    atlas[:, :cols] = level0
     origins = [(0.0, 0.0)]
     level, oy = level0, 0
     for _ in range(MIP_LEVELS):
         level = cv2.resize(level, (level.shape[1] // 2, level.shape[0] // 2), interpolation=cv2.INTER_AREA)
-        atlas[oy:oy + level.shape[0], ATLAS_WIDTH:ATLAS_WIDTH + level.shape[1]] = level
-        origins.append((float(ATLAS_WIDTH), float(oy)))
+        atlas[oy:oy + level.shape[0], cols:cols + level.shape[1]] = level
+        origins.append((float(cols), float(oy)))
         oy += level.shape[0]
-    face_origin = np.array([(px + PAD, py + PAD) for px, py in placements], dtype=np.float64).reshape(-1, 2)
-    return TextureAtlas(
-        image=atlas, wall_density=dens, floor_density=fdens, face_origin=face_origin,
-        floor_origin=(floor_xy[0] + PAD, floor_xy[1] + PAD), ceiling_origin=(ceil_xy[0] + PAD, ceil_xy[1] + PAD),
-        level_origin=np.array(origins), level0_shape=(rows, ATLAS_WIDTH))
+    return atlas, np.array(origins)
 
 
 # painting -------------------------------------------------------------------------------------------
@@ -172,11 +197,12 @@ def wall_texture(rng: np.random.Generator, face: Face, rows: int, density: float
 
 
 def floor_texture(rng: np.random.Generator, rows: int, cols: int, density: float) -> U8:
-    """Floor tiles of random shades with grout, stains and scuffs (row = +y, col = +x)."""
+    """Terrazzo floor tiles of random shades with grout, flecks, stains and scuffs (row = +y, col = +x)."""
     tile = max(1, round(0.5 * density))
     shades = rng.uniform(80, 140, size=(rows // tile + 1, cols // tile + 1)).astype(np.float32)
     canvas = cv2.resize(shades, None, fx=tile, fy=tile, interpolation=cv2.INTER_NEAREST)[:rows, :cols]
-    canvas = canvas + 18.0 * _noise(rng, rows, cols, 0.3 * density) + 8.0 * _noise(rng, rows, cols, 2.0)
+    flecks = np.tanh(SPECKLE_GAIN * sum(_noise(rng, rows, cols, c * density) for c in SPECKLE_CELLS_M))
+    canvas = canvas + 18.0 * _noise(rng, rows, cols, 0.3 * density) + 14.0 * flecks
     img = _to_u8(canvas)
     grout = int(rng.uniform(40, 60))
     for k in range(0, cols, tile):
@@ -184,6 +210,7 @@ def floor_texture(rng: np.random.Generator, rows: int, cols: int, density: float
     for k in range(0, rows, tile):
         cv2.line(img, (0, k), (cols, k), grout, 1)
     area = rows * cols / density**2
+    _stickers(rng, img, density, _count(rng, 60.0 * area))
     for _ in range(_count(rng, 6.0 * area)):
         _shape(rng, img, density, rng.uniform(0.02, 0.15), contrast=45.0)
     for _ in range(_count(rng, 1.0 * area)):
