@@ -175,6 +175,8 @@ class ControlConfig:
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")
     hold_camera_stage1: bool = spec(True, doc="stage 1 pans against the turn so the view stays (paper: false)")
     align_robot: bool = spec(True, doc="run stage 4 (turn the robot to the camera heading) at the goal")
+    realign_threshold_px: float = spec(0.0, lo=0.0, hi=500.0,
+                                       doc="stage 3 returns to stage 1 when e_au (heading) exceeds this; 0 = never")
     stall_timeout_s: float = spec(1.0, lo=0.05, hi=60.0, doc="loop watchdog: stop motors if a tick takes longer")
 
 
@@ -184,7 +186,7 @@ class MapConfig:
 
     file: str = spec("map.sqlite")
     index: Literal["auto", "exact", "hnsw"] = spec("auto", doc="auto = exact below ann_threshold features")
-    ann_threshold: int = spec(50000, lo=0, hi=10**9)
+    ann_threshold: int = spec(2000, lo=0, hi=10**9, doc="measured: HNSW overtakes exact at ~1-2k features")
     db_rule: Literal["place", "paper"] = spec(
         "place", doc="feature match rule: ratio test vs a neighbour from another place, or the paper's 2-NN")
     hnsw_m: int = spec(8, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")
@@ -201,6 +203,8 @@ class SimConfig:
     start_y_m: float = spec(0.0, lo=-1000.0, hi=1000.0)
     start_theta_deg: float = spec(0.0, lo=-360.0, hi=360.0)
     image_noise: float = spec(0.0, lo=0.0, hi=50.0, doc="pixel noise sigma, grey levels")
+    robot_radius_m: float = spec(0.17, lo=0.05, hi=1.0, doc="footprint radius for wall contact (bumps)")
+    slip_std: float = spec(0.0, lo=0.0, hi=0.5, doc="relative wheel-slip noise on the true motion")
 
 
 @dataclass(frozen=True)

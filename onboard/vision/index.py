@@ -135,7 +135,7 @@ class HnswIndex:
     kind = "hnsw"
 
     def __init__(self, m: int = 8, ef_search: int = 64, ef_construction: int = 40) -> None:
-        faiss = load_faiss()
+        faiss = self._faiss = load_faiss()
         self._index = faiss.IndexHNSWSQ(DIM, faiss.ScalarQuantizer.QT_8bit_direct, m)
         self._index.hnsw.efConstruction = ef_construction
         self._index.hnsw.efSearch = ef_search
@@ -157,7 +157,7 @@ class HnswIndex:
     def nbytes(self) -> int:
         """Codes + HNSW links + per-node offsets and levels (what faiss holds for the index)."""
         h = self._index.hnsw
-        codes = self._index.storage.codes.size()
+        codes = self._faiss.downcast_index(self._index.storage).codes.size()
         return int(codes + 4 * h.neighbors.size() + 8 * h.offsets.size() + 4 * h.levels.size()
                    + 8 * h.assign_probas.size() + 4 * h.cum_nneighbor_per_level.size())
 
