@@ -9,7 +9,7 @@ moving and panning costs only the per-frame work:
 
 1. Visibility in the horizontal plane. Walls are vertical, so the face a ray meets depends only
    on its horizontal direction, the angle beta from the camera heading. Rays cast about one
-   pixel apart find which face is nearest; each change of face is bisected to 1/256 of that
+   pixel apart find which face is nearest; each change of face is located to 1/256 of that
    spacing, and the result is a table beta -> face with bins of 1/16 pixel.
 2. Per pixel, the exact intersection with that face's plane (horizontal distance t, texture
    coordinate s, height z = z_cam + t m with m the ray's slope), or with the floor (z = 0) or
@@ -41,8 +41,9 @@ U8 = NDArray[np.uint8]
 
 #: face-table bins per pixel of angle (silhouettes land within 1/32 pixel)
 BINS_PER_PIXEL = 16
-#: halvings of the coarse ray spacing when locating a change of face
-BISECTIONS = 8
+#: a change of face is located by REFINEMENTS rounds of splitting its interval SUBDIVISIONS-fold
+SUBDIVISIONS = 16
+REFINEMENTS = 2
 #: grey level of directions that meet nothing (only seen from outside the floor plan)
 BACKGROUND = 0
 #: mip level = floor(log2(texels per pixel) + MIP_BIAS): 0.5 rounds to the nearest level
@@ -131,7 +132,7 @@ class _Geometry:
 
     def __init__(self, world: World, camera: CameraModel, pose: CameraPose) -> None:
         yaw = pose.yaw
-        r_rel = np.round(level_rotation(yaw).T @ pose.R_world_from_camera, 9)
+        r_rel = np.round(level_rotation(yaw).T @ pose.R_world_from_camera, 9) + 0.0  # the cache key: no -0.0
         rays = _rays(camera, r_rel.tobytes())
         cx, cy, cz = (float(v) for v in pose.position)
         cyaw, syaw = math.cos(yaw), math.sin(yaw)
@@ -210,14 +211,16 @@ def _face_lut(world: World, cx: float, cy: float, yaw: float, rays: _Rays) -> ND
     lo_b = rays.coarse
     faces = cast(lo_b)
     change = np.flatnonzero(faces[1:] != faces[:-1])
-    lo, hi = lo_b[change].copy(), lo_b[change + 1].copy()
+    lo, width = lo_b[change], lo_b[change + 1] - lo_b[change]
     f_lo = faces[change]
-    for _ in range(BISECTIONS):
-        mid = (lo + hi) / 2
-        same = cast(mid) == f_lo
-        lo = np.where(same, mid, lo)
-        hi = np.where(same, hi, mid)
-    bounds = (lo + hi) / 2
+    k = np.arange(1, SUBDIVISIONS)
+    for _ in range(REFINEMENTS):  # split each interval into SUBDIVISIONS, keep the part where the face changes
+        samples = cast((lo[:, None] + width[:, None] * (k / SUBDIVISIONS)).ravel()).reshape(len(lo), len(k))
+        differs = samples != f_lo[:, None]
+        j = np.where(differs.any(axis=1), np.argmax(differs, axis=1), SUBDIVISIONS - 1)
+        lo = lo + width * j / SUBDIVISIONS
+        width = width / SUBDIVISIONS
+    bounds = lo + width / 2
     sequence = np.append(faces[change], faces[-1])  # face before each boundary, then the last
     centres = rays.beta0 + (np.arange(rays.n_bins) + 0.5) * rays.bin_width
     return np.asarray(sequence[np.searchsorted(bounds, centres)], dtype=np.intp)
