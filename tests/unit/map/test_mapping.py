@@ -1,0 +1,151 @@
+"""Localization = mapping (paper IV-B) on a synthetic corridor: votes, verification, keyframes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from onboard.bench.featureworld import CorridorWorld, sift_normalize
+from onboard.errors import MapFileError
+from onboard.vision.features import Features, match_ratio
+from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import MapStore
+from tests.unit.map.conftest import CAM, CAM_OTHER, MapperFactory, build_corridor
+
+ZS = [0.0, 2.0, 4.0, 6.0, 8.0]
+
+
+def _z(mapper: Mapper, vertex: int | None) -> float:
+    assert vertex is not None
+    return float(mapper.vertex(vertex).source.split("=")[1])
+
+
+def test_localizes_a_view_from_another_camera_at_the_right_vertex(make_mapper: MapperFactory,
+                                                                  world: CorridorWorld) -> None:
+    m = make_mapper()
+    build_corridor(m, world, ZS)
+    assert m.n_vertices == 5 and m.n_edges >= 4
+    rng = np.random.default_rng(5)
+    for z in (0.6, 3.1, 7.7):
+        view = world.view(z, CAM_OTHER, rng, yaw=0.04)
+        res = m.localize(view.features, camera=CAM_OTHER)
+        assert res.ok, res.status
+        assert abs(_z(m, res.vertex) - z) <= 1.0 + 1e-9  # the nearest keyframe
+        assert res.votes >= res.inliers >= m.vision.min_inliers
+        assert res.two_view is not None and res.two_view.matrix is not None and res.two_view.e_a is not None
+        n = len(res.query_index)
+        assert res.query_xy.shape == res.vertex_xy.shape == (n, 2) and res.inlier_mask.shape == (n,)
+        np.testing.assert_allclose(res.query_xy, CAM_OTHER.to_canonical(view.features.xy[res.query_index]))
+        # inlier pairs are the same landmarks: the vertex's appearance coordinates agree with the geometry
+        assert res.inlier_mask.sum() == res.inliers
+        assert not res.inserted and res.verified_vertex == res.vertex
+
+
+def test_each_vote_is_backed_by_an_appearance_of_that_vertex(make_mapper: MapperFactory,
+                                                             world: CorridorWorld) -> None:
+    m = make_mapper()
+    vids = build_corridor(m, world, ZS)
+    view = world.view(4.0, CAM, np.random.default_rng(9))
+    q = m.query(view.features)
+    ev = m.localizer.evidence(q, m.n_vertices)
+    for v in vids:
+        vf = m.features_of(v)
+        sel = ev.votes.vertex == v
+        assert ev.counts[v] == sel.sum()
+        feats = ev.matches.feature[ev.votes.match[sel]]
+        assert set(feats.tolist()) <= set(vf.feature.tolist())  # it votes only where the feature appears
+    assert int(np.argmax(ev.counts)) == vids[2]  # z=4 itself has the most votes
+
+
+def test_failure_reasons(make_mapper: MapperFactory, world: CorridorWorld, pool: np.ndarray) -> None:
+    m = make_mapper()
+    empty = m.localize(Features.empty())
+    assert empty.status == "no_features" and empty.vertex is None
+    assert m.localize(world.view(0.0, CAM, np.random.default_rng(0)).features).status == "empty_map"
+    build_corridor(m, world, ZS)
+    rng = np.random.default_rng(1)
+    # descriptors of nothing in the map (random vectors: far from every SIFT descriptor)
+    view = world.view(2.0, CAM, rng).features
+    noise = sift_normalize(rng.random((len(view), 128)) ** 4 * 255)
+    assert m.localize(Features(view.xy, view.scale, view.orientation, noise)).status == "too_few_matches"
+    # another corridor: a few chance look-alikes, spread over vertices
+    other = m.localize(CorridorWorld(seed=77, pool=pool).view(2.0, CAM, rng).features)
+    assert other.status in ("too_few_matches", "votes_split") and other.vertex is None
+    # the map's own descriptors, geometry scrambled: votes but no consistent epipolar geometry
+    view = world.view(4.0, CAM, rng).features
+    shuffled = Features(view.xy[rng.permutation(len(view))], view.scale, view.orientation, view.descriptors)
+    bad = m.localize(shuffled)
+    assert bad.status == "ransac_failed" and bad.votes >= m.vision.min_inliers and bad.vertex is None
+    # a few features from each of many places: matched, but no vertex gets min_inliers votes
+    parts = []
+    for z in (0.0, 4.0, 8.0):
+        v = world.view(z, CAM, rng).features
+        parts.append(v.subset(np.arange(0, len(v), 60)[:8]))
+    mixed = Features(*(np.concatenate([getattr(p, f) for p in parts])
+                       for f in ("xy", "scale", "orientation", "descriptors")))
+    split = m.localize(mixed)
+    assert split.status in ("votes_split", "too_few_matches")
+    assert split.status == "votes_split" or split.matched < m.vision.min_inliers
+
+
+def test_keyframe_policy_inserts_when_few_features_are_shared(make_mapper: MapperFactory,
+                                                              world: CorridorWorld) -> None:
+    m = make_mapper(vision={"keyframe": {"max_shared_features": 80}})
+    rng = np.random.default_rng(2)
+    inserted = []
+    for k in range(24):
+        z = 0.25 * k
+        res = m.process(world.view(z, CAM, rng).features, f"z={z:g}")
+        if res.inserted:
+            inserted.append((z, res))
+        else:
+            assert res.ok and res.inliers > 80  # not inserted: a vertex already shares > N
+    assert inserted[0][0] == 0.0 and len(inserted) >= 2
+    assert len(inserted) < 12  # frames 25 cm apart mostly localize instead
+    for z, res in inserted[1:]:
+        assert res.status == "ok" and res.edges  # similar to an existing vertex, linked by an edge
+        assert max(w for _, w in res.edges) <= 80 or z == 0.0
+        assert m.graph.weight(res.vertex, res.edges[0][0]) == res.edges[0][1]
+    assert m.graph.components() == 1
+    # a frame with too few features never becomes a vertex
+    few = world.view(30.0, CAM, rng).features
+    m2 = make_mapper("few.map", vision={"keyframe": {"min_features": len(few) + 1}})
+    assert not m2.process(few, "few").inserted and m2.n_vertices == 0
+
+
+def test_require_link_drops_frames_unrelated_to_the_last_vertex(make_mapper: MapperFactory,
+                                                                world: CorridorWorld) -> None:
+    rng = np.random.default_rng(3)
+    loose = make_mapper("loose.map")
+    strict = make_mapper("strict.map", vision={"keyframe": {"require_link": True}})
+    for m in (loose, strict):
+        m.process(world.view(0.0, CAM, rng).features, "z=0")
+        far = m.process(world.view(40.0, CAM, rng).features, "z=40")  # a kidnap: nothing in common
+        assert far.status != "ok"
+    assert loose.n_vertices == 2 and loose.graph.components() == 2  # a new part of the map
+    assert strict.n_vertices == 1
+
+
+def test_features_of_feeds_pairwise_matching(make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    m = make_mapper()
+    vids = build_corridor(m, world, ZS)
+    vf = m.features_of(vids[1])
+    assert len(vf) == len(vf.descriptors) == len(vf.canonical) and vf.camera == m.camera and vf.source == "z=2"
+    np.testing.assert_allclose(vf.canonical, CAM.to_canonical(vf.pixel), atol=1e-6)
+    view = world.view(2.3, CAM_OTHER, np.random.default_rng(4)).features
+    ia, _ib = match_ratio(view.descriptors, vf.descriptors)
+    assert len(ia) >= 100
+
+
+def test_localize_never_writes(make_mapper: MapperFactory, world: CorridorWorld, tmp_path) -> None:  # type: ignore[no-untyped-def]
+    m = make_mapper("ro.map")
+    build_corridor(m, world, ZS[:3])
+    m.close()
+    before = (tmp_path / "ro.map").read_bytes()
+    with Mapper(MapStore.open(tmp_path / "ro.map", readonly=True), CAM) as ro:
+        res = ro.localize(world.view(1.0, CAM, np.random.default_rng(6)).features)
+        assert res.ok
+        with pytest.raises(MapFileError, match="read-only"):
+            ro.process(world.view(30.0, CAM, np.random.default_rng(7)).features, "z=30")
+        assert ro.n_vertices == 3
+    assert (tmp_path / "ro.map").read_bytes() == before
