@@ -133,7 +133,7 @@ def symmetric_epipolar_distance(m: FloatArray, xa: FloatArray, xb: FloatArray,
 
 
 def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], params: RansacParams,
-                       focal_a: float, focal_b: float | None = None) -> TwoView:
+                       focal_a: float, focal_b: float | None = None, *, refine: bool = True) -> TwoView:
     """E from canonical normalized matches (5-point in RANSAC/MAGSAC), inliers, epipoles, R, t.
 
     ``focal_a``/``focal_b`` (px) turn the pixel threshold into normalized units and the
@@ -144,7 +144,7 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
     xb = np.asarray(xb, np.float64).reshape(-1, 2)
     finite = np.asarray(np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1), dtype=bool)
     if not finite.all():  # e.g. rays behind a level camera: never inliers
-        return _expand(estimate_essential(xa[finite], xb[finite], params, focal_a, focal_b), finite)
+        return _expand(estimate_essential(xa[finite], xb[finite], params, focal_a, focal_b, refine=refine), finite)
     n = len(xa)
     focal_b = focal_a if focal_b is None else focal_b
     if n < MIN_MATCHES:
@@ -160,7 +160,7 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
                                     np.sqrt(focal_a * focal_b))
     best: TwoView | None = None
     for k in range(E.shape[0] // 3):  # the 5-point solver can return several candidates
-        cand = _essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b)
+        cand = _essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b, refine)
         if best is None or cand.inliers > best.inliers:
             best = cand
     assert best is not None
@@ -168,14 +168,14 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
 
 
 def _essential_candidate(E: FloatArray, xa: FloatArray, xb: FloatArray, params: RansacParams,
-                         focal_a: float, focal_b: float) -> TwoView:
+                         focal_a: float, focal_b: float, refine: bool) -> TwoView:
     n = len(xa)
     d2 = symmetric_epipolar_distance(E, xa, xb, focal_a, focal_b)
     mask = d2 <= 2.0 * params.threshold_px**2
     if mask.sum() < 5:
         return TwoView("too_few_inliers", n, int(mask.sum()), mask, E)
     _, R, t, _ = cv2.recoverPose(E, xa[mask], xb[mask], np.eye(3))
-    for _ in range(REFINE_ROUNDS):  # polish on the inliers, then re-decide them
+    for _ in range(REFINE_ROUNDS if refine else 0):  # polish on the inliers, then re-decide them
         R, t = refine_pose(R, t.ravel(), xa[mask], xb[mask], np.sqrt(focal_a * focal_b))
         E = skew(t) @ R
         mask = symmetric_epipolar_distance(E, xa, xb, focal_a, focal_b) <= 2.0 * params.threshold_px**2
@@ -297,12 +297,17 @@ def skew(t: FloatArray) -> FloatArray:
 
 
 def sampson_residuals(E: FloatArray, xa: FloatArray, xb: FloatArray) -> FloatArray:
-    """First-order geometric error of each match under ``x_b^T E x_a = 0`` (signed)."""
+    """First-order geometric error of each match under ``x_b^T E x_a = 0`` (signed).
+
+    ``E`` may be a stack (K, 3, 3); the result is then (K, N).
+    """
     ha = np.column_stack((xa, np.ones(len(xa))))
     hb = np.column_stack((xb, np.ones(len(xb))))
-    ex, etx = ha @ E.T, hb @ E
-    den = ex[:, 0] ** 2 + ex[:, 1] ** 2 + etx[:, 0] ** 2 + etx[:, 1] ** 2
-    return np.asarray(np.einsum("ij,ij->i", hb, ex) / np.sqrt(np.maximum(den, 1e-300)), dtype=np.float64)
+    ex = ha @ np.swapaxes(E, -1, -2)  # rows: E x_a
+    etx = hb @ E  # rows: E^T x_b
+    den = ex[..., 0] ** 2 + ex[..., 1] ** 2 + etx[..., 0] ** 2 + etx[..., 1] ** 2
+    num = (ex * hb).sum(axis=-1)
+    return np.asarray(num / np.sqrt(np.maximum(den, 1e-300)), dtype=np.float64)
 
 
 def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, focal: float,
@@ -311,27 +316,28 @@ def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, fo
 
     RANSAC's minimal-sample model fits 5 points exactly and the others only roughly; polishing
     on all inliers is what brings the epipoles to sub-pixel accuracy (measured in the tests).
-    R is updated by a rotation vector, t on its unit sphere by a 2-D tangent step.
+    R is updated by a rotation vector, t on its unit sphere by a 2-D tangent step; the Jacobian
+    is taken by forward differences, all five columns in one stacked evaluation.
     """
     t = t / np.linalg.norm(t)
+    h = 1e-7
 
     def update(R: FloatArray, t: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
         helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        b1 = skew(t) @ helper  # t x helper (np.cross is ~10x slower on 3-vectors)
+        b1 = skew(t) @ helper
         b1 /= np.linalg.norm(b1)
         b2 = skew(t) @ b1
         tn = t + p[3] * b1 + p[4] * b2
         return cv2.Rodrigues(p[:3])[0] @ R, tn / np.linalg.norm(tn)
 
+    def essentials(R: FloatArray, t: FloatArray, steps: FloatArray) -> FloatArray:
+        return np.stack([skew(tk) @ Rk for Rk, tk in (update(R, t, p) for p in steps)])
+
     r = sampson_residuals(skew(t) @ R, xa, xb) * focal
-    cost, lam, h = float(r @ r), 1e-3, 1e-7
+    cost, lam = float(r @ r), 1e-3
+    probes = np.eye(5) * h
     for _ in range(iterations):
-        J = np.empty((len(r), 5))
-        for k in range(5):
-            step = np.zeros(5)
-            step[k] = h
-            Rk, tk = update(R, t, step)
-            J[:, k] = (sampson_residuals(skew(tk) @ Rk, xa, xb) * focal - r) / h
+        J = ((sampson_residuals(essentials(R, t, probes), xa, xb) * focal - r) / h).T
         A, g = J.T @ J, J.T @ r
         while lam < 1e6:
             dp = np.asarray(-np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), g), dtype=np.float64)

@@ -1,0 +1,1 @@
+../onboard/sim/configs/sim-p3at.yaml

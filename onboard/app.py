@@ -1,0 +1,581 @@
+"""The onboard application: the only module that wires drivers, vision and control into the loop.
+
+Two modes run on :class:`~onboard.loop.Loop`, whatever the hardware behind the drivers (a real
+robot, the protocol simulators over a pty/TCP, or the in-process ``simwire://`` robots of a
+simulated mission):
+
+* :class:`MappingMode` (paper IV-A/B, teleoperated mapping): every frame goes through
+  localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`) while a person drives the
+  robot (:mod:`onboard.teleop`); the map file grows one transaction per keyframe.
+* :class:`NavigationMode` (paper IV-C and V-B): localize globally, plan (Dijkstra over 1/w),
+  then servo waypoint to waypoint with the four-stage controller (paper III-B). A waypoint is
+  reached when its stage 3 converges; stage 4 runs only at the goal. Recovery as in the paper:
+  when the view of the waypoint is lost the camera sweeps to find it again; if that fails the
+  robot declares itself lost, localizes globally (sweeping again) and re-plans.
+
+Per tick: ``grab`` (pump the devices, latest frame), ``perceive`` (SIFT, canonical coordinates),
+``map`` or ``localize``, ``control`` (servo / teleop), ``command`` (base and pan). Motors stop on
+every exit path: the loop's emergency stop, its shutdown callbacks and :meth:`Robot.close`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import logging
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from enum import Enum
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+from numpy.typing import NDArray
+
+from onboard.clock import Clock
+from onboard.config import Config
+from onboard.control.observation import ServoObservation, observe
+from onboard.control.servo import FourStageServo, ServoState, Stage
+from onboard.control.unicycle import Command, UnicycleParams
+from onboard.drivers import open_base, open_camera, open_pan
+from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
+from onboard.errors import DriverError, PlanningError, SafetyStop
+from onboard.loop import Loop, LoopReport, Tick
+from onboard.runlog import RunHeader, RunLogWriter, TickRecord
+from onboard.service import Notifier
+from onboard.teleop.source import TeleopSource
+from onboard.vision.camera import CameraModel
+from onboard.vision.features import FeatureExtractor, Features, match_ratio
+from onboard.vision.geometry import RansacParams
+from onboard.vision.localize import Query
+from onboard.vision.mapping import Mapper
+from onboard.vision.planning import plan
+
+log = logging.getLogger(__name__)
+
+
+# --------------------------------------------------------------------------------------------
+# the robot's devices
+
+
+@dataclass
+class Robot:
+    """The devices of one robot and its camera model; ``close()`` stops the motors first."""
+
+    cfg: Config
+    camera_model: CameraModel
+    base: MobileBase
+    pan: PanUnit
+    camera: Camera
+    threaded: bool
+    #: called at the start of every tick before the devices are pumped (simulated worlds step here)
+    before_tick: Callable[[], None] | None = None
+
+    def pump(self) -> None:
+        """Let time-driven device work happen (only devices without reader threads need it)."""
+        if self.before_tick is not None:
+            self.before_tick()
+        for dev in (self.base, self.pan, self.camera):
+            if not self.threaded:
+                dev.pump()
+            dev.check()
+
+    def emergency_stop(self) -> None:
+        """Stop the wheels now; safe from the watchdog thread and after a device failed."""
+        with contextlib.suppress(DriverError):
+            self.base.stop()
+
+    def close(self) -> None:
+        """Stop the wheels, then close camera, pan and base (each even if another fails)."""
+        self.emergency_stop()
+        for dev in (self.camera, self.pan, self.base):
+            try:
+                dev.close()
+            except DriverError as err:
+                log.warning("closing %s: %s", dev.where, err)
+
+
+def open_robot(cfg: Config, *, clock: Clock, threaded: bool = True, camera: Camera | None = None,
+               before_tick: Callable[[], None] | None = None) -> Robot:
+    """Open base, pan and camera from ``cfg`` (``camera`` given: a simulated, rendered one)."""
+    opened: list[MobileBase | PanUnit | Camera] = []
+    try:
+        base = open_base(cfg.robot, clock=clock, threaded=threaded)
+        opened.append(base)
+        pan = open_pan(cfg.pan, clock=clock, threaded=threaded)
+        opened.append(pan)
+        cam = camera if camera is not None else open_camera(cfg.camera, clock=clock, threaded=threaded)
+        opened.append(cam)
+    except BaseException:
+        for dev in reversed(opened):
+            with contextlib.suppress(Exception):
+                dev.close()
+        raise
+    return Robot(cfg, CameraModel.from_config(cfg.camera), base, pan, cam, threaded, before_tick)
+
+
+# --------------------------------------------------------------------------------------------
+# perception shared by both modes
+
+
+@dataclass(frozen=True)
+class View:
+    """One perceived frame: its features and their canonical (zero-tilt) coordinates."""
+
+    frame: Frame
+    query: Query
+
+    @property
+    def features(self) -> Features:
+        return self.query.features
+
+
+class Perception:
+    """SIFT on a frame, tilt-corrected to canonical coordinates with the robot's camera model."""
+
+    def __init__(self, cfg: Config, camera: CameraModel) -> None:
+        self.camera = camera
+        self.extractor = FeatureExtractor(cfg.vision.sift)
+
+    def see(self, frame: Frame) -> View:
+        return View(frame, Query.from_features(self.extractor.extract(frame.image), self.camera))
+
+
+def drive(robot: Robot, v: float, omega: float) -> str | None:
+    """Command the base; a safety stop (bump, cliff, wheel drop) stops it and is returned."""
+    try:
+        robot.base.drive(v, omega)
+    except SafetyStop as err:
+        robot.emergency_stop()
+        return str(err)
+    return None
+
+
+def odometry_record(robot: Robot) -> dict[str, float]:
+    pose = robot.base.odometry()
+    return {"x": pose.x, "y": pose.y, "theta": pose.theta}
+
+
+# --------------------------------------------------------------------------------------------
+# mapping mode
+
+
+class MappingMode:
+    """Teleoperated mapping: localize-or-insert every frame while a person drives (paper IV-B)."""
+
+    def __init__(self, robot: Robot, mapper: Mapper, teleop: TeleopSource) -> None:
+        self.robot, self.mapper, self.teleop = robot, mapper, teleop
+        #: set when the run should end (the loop is asked to stop after this tick)
+        self.finished: str | None = None
+        self.perception = Perception(robot.cfg, robot.camera_model)
+        self.vertex: int | None = None
+        self.keyframes = 0
+        self.hazard: str | None = None
+
+    def status(self) -> str:
+        return (f"vertex {self.vertex if self.vertex is not None else '-'}, {self.mapper.n_vertices} vertices, "
+                f"{self.mapper.n_features} features")
+
+    def step(self, tick: Tick) -> TickRecord:
+        robot = self.robot
+        with tick.stage("grab"):
+            robot.pump()
+            frame = robot.camera.latest()
+        with tick.stage("perceive"):
+            view = self.perception.see(frame)
+        with tick.stage("map"):
+            res = self.mapper.process(view.query, f"frame {frame.seq}")
+            if res.vertex is not None:
+                self.vertex = res.vertex
+            self.keyframes += int(res.inserted)
+        with tick.stage("control"):
+            twist = self.teleop.command(tick.t)
+            if self.teleop.done:
+                self.finished = f"teleop ended: {self.teleop.reason}"
+        with tick.stage("command"):
+            event = "keyframe" if res.inserted else None
+            if twist is None:
+                robot.base.stop()
+                v = w = 0.0
+            else:
+                v, w = twist.v, twist.omega
+                hazard = drive(robot, v, w)
+                if hazard is not None:
+                    # the driver latched the stop; the operator sees it and may drive away after re-arming
+                    self.hazard, event, v, w = hazard, "bump", 0.0, 0.0
+                    clear = getattr(robot.base, "clear_safety", None)
+                    if clear is not None:
+                        clear()
+            robot.pan.set_target(0.0)
+        return TickRecord(stage="map", vertex=self.vertex, matches=res.matched, u1=v, u2=w, u3=0.0,
+                          phi=robot.pan.angle(), event=event, **odometry_record(robot))
+
+
+# --------------------------------------------------------------------------------------------
+# navigation mode
+
+
+@dataclass(frozen=True)
+class Target:
+    """A desired view the servo drives to: a map vertex or the goal image itself."""
+
+    label: str
+    vertex: int | None
+    descriptors: NDArray[np.uint8]
+    canonical: NDArray[np.float64]
+    focal: float
+    final: bool  # the goal: run stage 4 and stop there
+
+    @classmethod
+    def of_vertex(cls, mapper: Mapper, vertex: int, final: bool = False) -> Target:
+        vf = mapper.features_of(vertex)
+        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical, vf.camera.fx, final)
+
+    @classmethod
+    def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True) -> Target:
+        return cls(label, vertex, query.features.descriptors, query.canonical, query.camera.fx, final)
+
+
+class Phase(Enum):
+    """Where the navigation is: the paper's localize / follow / recover cycle."""
+
+    LOCALIZE = "localize"
+    FOLLOW = "follow"
+    SWEEP = "sweep"
+    DONE = "done"
+    FAILED = "failed"
+
+
+@dataclass
+class Sweep:
+    """Camera sweep for recovery (paper V-B): visit pan angles, try to see the target at each."""
+
+    angles: list[float]
+    index: int = 0
+    settle_ticks: int = 0
+
+    @classmethod
+    def around(cls, pan: PanUnit, start: float, step_deg: float = 30.0) -> Sweep:
+        step = math.radians(step_deg)
+        angles = [start]
+        k = 1
+        while len(angles) < 32:
+            added = False
+            for sign in (1.0, -1.0):
+                a = start + sign * k * step
+                if pan.min_rad - 1e-9 <= a <= pan.max_rad + 1e-9:
+                    angles.append(a)
+                    added = True
+            if not added:
+                break
+            k += 1
+        return cls(angles)
+
+    @property
+    def exhausted(self) -> bool:
+        return self.index >= len(self.angles)
+
+    @property
+    def target(self) -> float:
+        return self.angles[self.index]
+
+
+@dataclass
+class NavigationOutcome:
+    """How a navigation run ended."""
+
+    success: bool = False
+    reason: str = "running"
+    waypoints: int = 0
+    replans: int = 0
+    sweeps: int = 0
+    path: list[int] = field(default_factory=list)
+
+
+class NavigationMode:
+    """Localize, plan, follow waypoints with the four-stage servo, recover (paper IV-C, V-B)."""
+
+    #: pan angle within this of a sweep target counts as reached (rad)
+    SWEEP_TOLERANCE = math.radians(2.0)
+    #: frames to wait at a sweep angle before judging it (motion blur, servo settling)
+    SWEEP_SETTLE_TICKS = 2
+
+    def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
+                 goal_label: str = "goal", max_replans: int = 3) -> None:
+        self.robot, self.mapper = robot, mapper
+        #: set when the run should end (the loop is asked to stop after this tick)
+        self.finished: str | None = None
+        cfg = robot.cfg
+        self.control = cfg.control
+        self.params = RansacParams.from_config(cfg.vision)
+        self.ratio = cfg.vision.ratio
+        self.perception = Perception(cfg, robot.camera_model)
+        self.servo = FourStageServo(cfg.control, UnicycleParams.from_config(cfg))
+        self.goal_query, self.goal_label = goal_query, goal_label
+        self.max_replans = max_replans
+        self.goal_vertex = self._goal_vertex()
+        self.phase = Phase.LOCALIZE
+        self.sweep: Sweep | None = None
+        self.waypoints: list[Target] = []
+        self.state: ServoState = self.servo.initial_state()
+        self.vertex: int | None = None
+        self.outcome = NavigationOutcome()
+        self.last_obs: ServoObservation | None = None
+
+    # set-up ------------------------------------------------------------------------------------
+
+    def _goal_vertex(self) -> int:
+        """The goal image's vertex; inserted with its edges when the map does not have it (paper IV-C)."""
+        res = self.mapper.localize(self.goal_query)
+        if res.ok and res.vertex is not None:
+            return res.vertex
+        if self.mapper.store.readonly:
+            raise PlanningError(f"the goal image ({self.goal_label}) is not in the map ({res.status}) and the "
+                                f"map is read-only, so it cannot be inserted")
+        ins = self.mapper.insert(self.goal_query, f"goal {self.goal_label}")
+        if ins.vertex is None:
+            raise PlanningError(f"the goal image ({self.goal_label}) has no usable features ({ins.status})")
+        if not ins.edges:
+            raise PlanningError(f"the goal image ({self.goal_label}) matches no place in the map: unreachable")
+        return ins.vertex
+
+    def _plan_from(self, vertex: int) -> None:
+        """Dijkstra from the current vertex; the last waypoint is the goal image itself."""
+        path = plan(self.mapper.graph, vertex, self.goal_vertex).path
+        self.outcome.path = path
+        targets = [Target.of_vertex(self.mapper, v) for v in path[1:-1]]
+        targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
+        self.waypoints = targets
+        self.state = self.servo.initial_state()
+        log.info("plan from vertex %d: %s", vertex, path)
+
+    # status ------------------------------------------------------------------------------------
+
+    def status(self) -> str:
+        wp = self.waypoints[0].label if self.waypoints else "-"
+        return f"{self.phase.value}, stage {int(self.state.stage)}, next {wp}, {len(self.waypoints)} waypoints left"
+
+    def _finish(self, success: bool, reason: str) -> None:
+        self.phase = Phase.DONE if success else Phase.FAILED
+        self.outcome.success, self.outcome.reason = success, reason
+        self.robot.emergency_stop()
+        self.finished = reason
+
+    # the tick ----------------------------------------------------------------------------------
+
+    def step(self, tick: Tick) -> TickRecord:
+        robot = self.robot
+        with tick.stage("grab"):
+            robot.pump()
+            frame = robot.camera.latest()
+        with tick.stage("perceive"):
+            view = self.perception.see(frame)
+        phi = robot.pan.angle()
+        cmd = Command(0.0, 0.0, 0.0)
+        event: str | None = None
+        matches: int | None = None
+        if self.phase == Phase.LOCALIZE:
+            with tick.stage("localize"):
+                event = self._localize(view, phi)
+        elif self.phase == Phase.SWEEP:
+            with tick.stage("localize"):
+                event, matches = self._sweep_step(view, phi)
+        elif self.phase == Phase.FOLLOW:
+            with tick.stage("control"):
+                cmd, event, matches = self._follow(view, phi, tick)
+        with tick.stage("command"):
+            hazard = drive(robot, cmd.u1, cmd.u2) if self.phase == Phase.FOLLOW else None
+            if self.phase != Phase.FOLLOW:
+                robot.base.stop()
+            if hazard is not None:
+                self._finish(False, "bumped")
+                event = "bump"
+            elif self.phase == Phase.FOLLOW:
+                robot.pan.set_rate(cmd.u3, tick.period)
+        obs = self.last_obs
+        return TickRecord(
+            stage=str(int(self.state.stage)) if self.phase == Phase.FOLLOW else self.phase.value,
+            e_au=_finite(obs.e_au) if obs else None, e_du=_finite(obs.e_du) if obs else None,
+            Err_pix=_finite(obs.err_pix) if obs else None, phi=phi, u1=cmd.u1, u2=cmd.u2, u3=cmd.u3,
+            vertex=self.vertex, matches=matches, event=event, **odometry_record(robot))
+
+    # phases --------------------------------------------------------------------------------------
+
+    def _localize(self, view: View, phi: float) -> str | None:
+        """Global localization (paper IV-B), sweeping the camera until a vertex verifies."""
+        res = self.mapper.localize(view.query)
+        if res.ok and res.vertex is not None:
+            self.vertex = res.vertex
+            self.sweep = None
+            self.robot.pan.set_target(phi)
+            try:
+                self._plan_from(res.vertex)
+            except PlanningError as err:
+                self._finish(False, f"unreachable: {err}")
+                return "unreachable"
+            self.phase = Phase.FOLLOW
+            return "localized"
+        if self.sweep is None:
+            self.sweep = Sweep.around(self.robot.pan, 0.0)
+        if self._sweep_advance(phi):
+            self._finish(False, f"lost: no place in the map verifies from here ({res.status})")
+            return "lost"
+        return None
+
+    def _sweep_advance(self, phi: float) -> bool:
+        """Move the sweep on when the current angle was judged; True when it is exhausted."""
+        sweep = self.sweep
+        assert sweep is not None
+        if abs(phi - sweep.target) > self.SWEEP_TOLERANCE and sweep.settle_ticks == 0:
+            self.robot.pan.set_target(sweep.target)
+            return False
+        sweep.settle_ticks += 1
+        if sweep.settle_ticks <= self.SWEEP_SETTLE_TICKS:
+            return False
+        sweep.index += 1
+        sweep.settle_ticks = 0
+        if sweep.exhausted:
+            return True
+        self.robot.pan.set_target(sweep.target)
+        return False
+
+    def _match(self, view: View, target: Target) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        ia, ib = match_ratio(view.features.descriptors, target.descriptors, self.ratio)
+        return view.query.canonical[ia], target.canonical[ib]
+
+    def _observe(self, view: View, phi: float, t: float, target: Target) -> ServoObservation:
+        xa, xb = self._match(view, target)
+        return observe(xa, xb, self.robot.camera_model, phi, t, self.params, focal_b=target.focal)
+
+    def _follow(self, view: View, phi: float, tick: Tick) -> tuple[Command, str | None, int]:
+        target = self.waypoints[0]
+        obs = self._observe(view, phi, tick.t, target)
+        self.last_obs = obs
+        cmd, self.state = self.servo.step(obs, self.state)
+        event = None
+        reached = self.state.done or (not target.final and self.state.stage == Stage.ALIGN_ROBOT)
+        if reached:
+            self.waypoints.pop(0)
+            self.outcome.waypoints += 1
+            self.vertex = target.vertex
+            event = "waypoint"
+            if not self.waypoints:
+                self._finish(True, "reached the goal view")
+                return Command(0.0, 0.0, 0.0), "goal", obs.matches
+            self.state = self.servo.initial_state()
+            cmd = Command(0.0, 0.0, 0.0)
+        elif self.state.needs_recovery:
+            log.info("%s: %s; sweeping the camera", target.label, self.state.reason)
+            self.phase = Phase.SWEEP
+            self.sweep = Sweep.around(self.robot.pan, phi)
+            self.outcome.sweeps += 1
+            cmd = Command(0.0, 0.0, 0.0)
+            event = "sweep"
+        return cmd, event, obs.matches
+
+    def _sweep_step(self, view: View, phi: float) -> tuple[str | None, int]:
+        """Look for the current waypoint at the sweep's angles; lost -> relocalize and re-plan."""
+        target = self.waypoints[0]
+        obs = self._observe(view, phi, 0.0, target)
+        self.last_obs = obs
+        if obs.usable and obs.matches >= self.control.min_matches and obs.inliers >= self.params.min_inliers:
+            self.phase = Phase.FOLLOW
+            self.sweep = None
+            self.state = self.servo.initial_state()
+            self.robot.pan.set_target(phi)
+            return "found", obs.matches
+        if self._sweep_advance(phi):
+            if self.outcome.replans >= self.max_replans:
+                self._finish(False, f"lost: {target.label} not found after {self.outcome.replans} re-plans")
+                return "lost", obs.matches
+            self.outcome.replans += 1
+            self.phase = Phase.LOCALIZE
+            self.sweep = None
+            return "replan", obs.matches
+        return None, obs.matches
+
+
+def _finite(x: float) -> float | None:
+    return x if math.isfinite(x) else None
+
+
+# --------------------------------------------------------------------------------------------
+# running a mode
+
+
+@dataclass
+class RunResult:
+    """What a run did: the loop's report and the mode's outcome."""
+
+    report: LoopReport
+    vertices: int
+    features: int
+    navigation: NavigationOutcome | None = None
+    runlog: Path | None = None
+
+
+@dataclass(frozen=True)
+class LoopSettings:
+    """How a run is clocked, bounded, logged and reported (the same for both modes)."""
+
+    clock: Clock
+    simulated: bool
+    max_seconds: float | None = None
+    runlog_path: Path | None = None
+    notifier: Notifier | None = None
+    on_status: Callable[[str], None] | None = None
+    #: called as a stop request right after the loop exists (e.g. StopOnSignals wiring)
+    on_loop: Callable[[Loop], None] | None = None
+
+
+class _Mode(Protocol):
+    finished: str | None
+
+    def status(self) -> str: ...
+
+    def step(self, tick: Tick) -> TickRecord: ...
+
+
+def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettings,
+         shutdown: Sequence[tuple[str, Callable[[], None]]] = ()) -> LoopReport:
+    writer = None
+    if settings.runlog_path is not None:
+        settings.runlog_path.parent.mkdir(parents=True, exist_ok=True)
+        writer = RunLogWriter(settings.runlog_path, RunHeader.create(cfg, mode=name, simulated=settings.simulated))
+    loop = Loop.from_config(cfg.control, clock=settings.clock, emergency_stop=robot.emergency_stop,
+                            max_seconds=settings.max_seconds, runlog=writer, notifier=settings.notifier,
+                            status=mode.status, on_status=settings.on_status)
+    for label, fn in shutdown:
+        loop.add_shutdown(fn, label)
+    if settings.on_loop is not None:
+        settings.on_loop(loop)
+
+    def step(tick: Tick) -> TickRecord:
+        record = mode.step(tick)
+        if mode.finished is not None:
+            loop.stop(mode.finished)
+        return record
+
+    return loop.run(step)
+
+
+def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: LoopSettings) -> RunResult:
+    """Teleoperated mapping until the teleop source ends, max_seconds, or a stop request."""
+    mode = MappingMode(robot, mapper, teleop)
+    report = _run(robot.cfg, robot, mode, "map", settings, [("teleop", teleop.close)])
+    return RunResult(report, mapper.n_vertices, mapper.n_features, runlog=settings.runlog_path)
+
+
+def run_navigation(robot: Robot, mapper: Mapper, goal: Query, settings: LoopSettings, *,
+                   goal_label: str = "goal", max_replans: int = 3) -> RunResult:
+    """Navigate to the goal view; the outcome says success or the stated failure."""
+    mode = NavigationMode(robot, mapper, goal, goal_label=goal_label, max_replans=max_replans)
+    report = _run(robot.cfg, robot, mode, "navigate", settings)
+    if mode.phase not in (Phase.DONE, Phase.FAILED):
+        mode.outcome.reason = f"timeout: {report.reason}"
+    return RunResult(report, mapper.n_vertices, mapper.n_features, mode.outcome, settings.runlog_path)
+
+
+def goal_query(image: NDArray[np.uint8], camera: CameraModel, cfg: Config) -> Query:
+    """The goal photo's features in canonical coordinates of the camera that took it."""
+    return Query.from_features(FeatureExtractor(cfg.vision.sift).extract(image), camera)

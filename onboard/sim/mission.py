@@ -1,0 +1,285 @@
+"""Heterogeneous two-robot missions in the rendered world (paper V-B, simulated).
+
+A mission: the *mapper* robot is driven along the corridor loop by a (simulated) person and
+builds the map through the real mapping loop; a goal image is taken by the mapper's camera at
+one of its keyframes; the *navigator*, a different robot with another camera height, tilt and
+intrinsics, starts elsewhere, is shown the goal image, localizes, plans and drives there through
+the real navigation loop. Both run the drivers, vision and control that run on robots, on a
+simulated clock, reproducibly by seed. The score compares the navigator's final camera with the
+camera that took the goal image.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import re
+import tempfile
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from onboard.app import LoopSettings, NavigationOutcome, goal_query, run_mapping, run_navigation
+from onboard.clock import SimClock
+from onboard.config import Config, load_config
+from onboard.drivers.base import Pose2D
+from onboard.errors import ConfigError, PlanningError
+from onboard.sim.pose import CameraPose, camera_pose
+from onboard.sim.render import render
+from onboard.sim.rig import RouteTeleop, SimRig
+from onboard.sim.world import World, default_world
+from onboard.vision.mapping import Mapper
+
+CONFIG_DIR = Path(__file__).resolve().parent / "configs"
+ROBOTS = ("create", "p3at")
+#: success: the navigator says it reached the goal and its camera is this close to the goal camera
+SUCCESS_POSITION_M = 0.10
+SUCCESS_HEADING_DEG = 5.0
+#: mapping drives at this speed (m/s) and frame rate (Hz)
+MAPPING_SPEED = 0.25
+MAPPING_HZ = 5.0
+#: simulated time limits
+MAPPING_MAX_S = 400.0
+NAVIGATION_MAX_S = 300.0
+
+
+def robot_config(kind: str) -> Config:
+    """The simulated robot config for ``create`` or ``p3at`` (shipped in onboard/sim/configs)."""
+    if kind not in ROBOTS:
+        raise ConfigError(f"robot {kind!r}: choose one of {', '.join(ROBOTS)}")
+    return load_config(CONFIG_DIR / f"sim-{kind}.yaml")
+
+
+@dataclass
+class MissionResult:
+    """What a mission did and how well; :meth:`summary` is the JSON the CLI prints."""
+
+    seed: int
+    mapper: str
+    navigator: str
+    success: bool = False
+    reason: str = ""
+    vertices: int = 0
+    features: int = 0
+    edges: int = 0
+    waypoints: int = 0
+    replans: int = 0
+    sweeps: int = 0
+    final_position_error_m: float = math.nan
+    final_heading_error_deg: float = math.nan
+    goal_vertex: int | None = None
+    path: list[int] = field(default_factory=list)
+    sim_seconds: float = 0.0
+    wall_seconds: float = 0.0
+    mapping_wall_seconds: float = 0.0
+    # for pictures (not in the summary)
+    world: World | None = None
+    mapper_trajectory: list[tuple[float, Pose2D]] = field(default_factory=list)
+    navigator_trajectory: list[tuple[float, Pose2D]] = field(default_factory=list)
+    goal_image: np.ndarray | None = None
+    final_image: np.ndarray | None = None
+    goal_pose: CameraPose | None = None
+    map_path: Path | None = None
+    navigation_runlog: Path | None = None
+
+    def summary(self) -> dict[str, object]:
+        return {
+            "success": self.success, "reason": self.reason, "seed": self.seed,
+            "mapper": self.mapper, "navigator": self.navigator,
+            "vertices": self.vertices, "features": self.features, "edges": self.edges,
+            "waypoints": self.waypoints, "replans": self.replans, "sweeps": self.sweeps,
+            "goal_vertex": self.goal_vertex, "path": self.path,
+            "final_position_error_m": _round(self.final_position_error_m),
+            "final_heading_error_deg": _round(self.final_heading_error_deg),
+            "sim_seconds": round(self.sim_seconds, 2), "wall_seconds": round(self.wall_seconds, 2),
+        }
+
+
+def _round(x: float) -> float | None:
+    return round(x, 4) if math.isfinite(x) else None
+
+
+def _route_start(route: list[tuple[float, float]]) -> Pose2D:
+    (x0, y0), (x1, y1) = route[0], route[1]
+    return Pose2D(x0, y0, math.atan2(y1 - y0, x1 - x0))
+
+
+def build_map(world: World, cfg: Config, map_path: Path, *, seed: int, runlog: Path | None = None,
+              progress: Callable[[str], None] | None = None) -> tuple[SimRig, dict[int, CameraPose], float]:
+    """Drive the mapper round the corridor loop through the real mapping loop.
+
+    Returns the rig (closed), the true camera pose of every keyframe vertex, and the simulated
+    seconds it took.
+    """
+    cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, loop_hz=MAPPING_HZ))
+    clock = SimClock()
+    route = world.loop_route()
+    rig = SimRig("mapper", cfg, world, clock, _route_start(route), seed=seed)
+    poses: dict[int, CameraPose] = {}
+    try:
+        mapper = Mapper.open(map_path, rig.cfg)
+        try:
+            teleop = RouteTeleop(rig, route[1:], MAPPING_SPEED, cfg.robot.max_turn_rate_rad_s)
+            settings = LoopSettings(clock, simulated=True, max_seconds=MAPPING_MAX_S, runlog_path=runlog,
+                                    on_status=progress)
+            run_mapping(rig.robot, mapper, teleop, settings)
+            frame_poses = rig.camera.poses
+            for v in range(mapper.n_vertices):
+                match = re.fullmatch(r"frame (\d+)", mapper.vertex(v).source)
+                if match and int(match.group(1)) in frame_poses:
+                    poses[v] = frame_poses[int(match.group(1))]
+        finally:
+            mapper.close()
+    finally:
+        rig.close()
+    return rig, poses, clock.now()
+
+
+def pose_error(a: CameraPose, b: CameraPose) -> tuple[float, float]:
+    """Ground-plane distance (m) and heading difference (deg) between two cameras.
+
+    A planar robot cannot change its camera's height, so the height difference of two robots'
+    cameras is not an error.
+    """
+    d = float(np.hypot(*(a.position[:2] - b.position[:2])))
+    yaw = math.degrees(math.atan2(math.sin(a.yaw - b.yaw), math.cos(a.yaw - b.yaw)))
+    return d, abs(yaw)
+
+
+def navigator_start(world: World, rng: np.random.Generator, route: list[tuple[float, float]],
+                    radius: float) -> Pose2D:
+    """A start near the explored corridor: a route point, a small offset, a heading near the route's."""
+    for _ in range(1000):
+        k = int(rng.integers(0, len(route) - 1))
+        (x0, y0), (x1, y1) = route[k], route[k + 1]
+        heading = math.atan2(y1 - y0, x1 - x0) + float(rng.choice([0.0, math.pi]))
+        x = x0 + float(rng.uniform(-0.25, 0.25))
+        y = y0 + float(rng.uniform(-0.25, 0.25))
+        if world.is_free(x, y, radius + 0.05):
+            return Pose2D(x, y, heading + float(rng.uniform(-0.5, 0.5)))
+    raise RuntimeError("no free start pose near the route")
+
+
+def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Path | None = None,
+                progress: Callable[[str], None] | None = None) -> MissionResult:
+    """One heterogeneous mission; ``out_dir`` keeps the map file and run logs."""
+    mapper_cfg, nav_cfg = robot_config(mapper_kind), robot_config(navigator_kind)
+    result = MissionResult(seed, mapper_kind, navigator_kind)
+    rng = np.random.default_rng(seed)
+    world = default_world(0)
+    result.world = world
+    t_wall = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix="onboard-mission-") as tmp:
+        work = out_dir if out_dir is not None else Path(tmp)
+        work.mkdir(parents=True, exist_ok=True)
+        map_path = work / "map.sqlite"
+        if map_path.exists():
+            map_path.unlink()
+        if progress:
+            progress(f"mission {seed}: {mapper_kind} maps the corridor loop")
+        map_rig, poses, map_seconds = build_map(world, mapper_cfg, map_path, seed=seed,
+                                                runlog=work / "mapping.jsonl" if out_dir else None)
+        result.mapper_trajectory = map_rig.trajectory
+        result.mapping_wall_seconds = time.perf_counter() - t_wall
+        if not poses:
+            result.reason = "mapping produced no keyframes"
+            return result
+        goal_vertex = int(rng.choice(sorted(poses)))
+        goal_pose = poses[goal_vertex]
+        result.goal_vertex, result.goal_pose = goal_vertex, goal_pose
+        goal_image = render(world, map_rig.camera_model, goal_pose)
+        result.goal_image = goal_image
+        route = world.loop_route()
+        start = navigator_start(world, rng, route, nav_cfg.sim.robot_radius_m)
+        if progress:
+            progress(f"mission {seed}: {navigator_kind} navigates from ({start.x:.1f}, {start.y:.1f}) "
+                     f"to the view of vertex {goal_vertex}")
+        clock = SimClock()
+        rig = SimRig("navigator", nav_cfg, world, clock, start, seed=seed + 1)
+        try:
+            mapper = Mapper.open(map_path, rig.cfg)
+            try:
+                goal = goal_query(goal_image, map_rig.camera_model, nav_cfg)
+                settings = LoopSettings(clock, simulated=True, max_seconds=NAVIGATION_MAX_S,
+                                        runlog_path=work / "navigation.jsonl" if out_dir else None,
+                                        on_status=progress)
+                try:
+                    run = run_navigation(rig.robot, mapper, goal, settings, goal_label=f"vertex {goal_vertex}")
+                    nav = run.navigation or NavigationOutcome(reason="no outcome")
+                    result.navigation_runlog = run.runlog
+                except PlanningError as err:
+                    nav = NavigationOutcome(reason=f"unreachable: {err}")
+                result.vertices, result.features = mapper.n_vertices, mapper.n_features
+                result.edges = mapper.n_edges
+            finally:
+                mapper.close()
+            final_pose = rig.camera_pose()
+            result.final_image = rig.robot.camera.latest().image if not rig.robot.camera.closed else None
+        finally:
+            rig.close()
+        result.navigator_trajectory = rig.trajectory
+        result.sim_seconds = map_seconds + clock.now()
+        result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
+        result.waypoints, result.replans, result.sweeps, result.path = (nav.waypoints, nav.replans, nav.sweeps,
+                                                                         nav.path)
+        close_enough = (result.final_position_error_m <= SUCCESS_POSITION_M
+                        and result.final_heading_error_deg <= SUCCESS_HEADING_DEG)
+        result.success = nav.success and close_enough
+        result.reason = nav.reason if not nav.success or close_enough else (
+            f"stopped off the goal ({result.final_position_error_m:.2f} m, "
+            f"{result.final_heading_error_deg:.1f} deg)")
+        result.map_path = map_path if out_dir else None
+    result.wall_seconds = time.perf_counter() - t_wall
+    return result
+
+
+@dataclass
+class CampaignResult:
+    """N random missions."""
+
+    missions: list[MissionResult]
+
+    def summary(self) -> dict[str, object]:
+        ok = [m for m in self.missions if m.success]
+        pos = np.array([m.final_position_error_m for m in self.missions if math.isfinite(m.final_position_error_m)])
+        yaw = np.array([m.final_heading_error_deg for m in self.missions
+                        if math.isfinite(m.final_heading_error_deg)])
+        failures: dict[str, int] = {}
+        for m in self.missions:
+            if not m.success:
+                key = m.reason.split(":")[0]
+                failures[key] = failures.get(key, 0) + 1
+        return {
+            "missions": len(self.missions),
+            "success_rate": len(ok) / len(self.missions) if self.missions else 0.0,
+            "position_error_m": _stats(pos), "heading_error_deg": _stats(yaw),
+            "failures": failures,
+            "wall_seconds": round(sum(m.wall_seconds for m in self.missions), 1),
+            "runs": [m.summary() for m in self.missions],
+        }
+
+
+def _stats(a: np.ndarray) -> dict[str, float | None]:
+    if len(a) == 0:
+        return {"median": None, "p95": None}
+    return {"median": round(float(np.median(a)), 4), "p95": round(float(np.percentile(a, 95)), 4)}
+
+
+def run_campaign(n: int, seed: int, progress: Callable[[str], None] | None = None) -> CampaignResult:
+    """``n`` random missions (random mapper, start and goal), seeded."""
+    rng = np.random.default_rng(seed)
+    missions = []
+    for k in range(n):
+        mapper_kind = str(rng.choice(ROBOTS))
+        navigator_kind = "p3at" if mapper_kind == "create" else "create"
+        mission_seed = int(rng.integers(0, 2**31 - 1))
+        m = run_mission(mapper_kind, navigator_kind, mission_seed)
+        missions.append(m)
+        if progress:
+            progress(f"[{k + 1}/{n}] {mapper_kind}->{navigator_kind} seed {mission_seed}: "
+                     f"{'ok' if m.success else 'FAILED (' + m.reason + ')'} "
+                     f"{m.final_position_error_m:.3f} m {m.final_heading_error_deg:.2f} deg")
+    return CampaignResult(missions)

@@ -1,0 +1,159 @@
+"""A simulated robot in the rendered world, driven by the real drivers on a simulated clock.
+
+One :class:`SimRig` per robot: its protocol simulator (Create OI or ARCOS) registered on
+``simwire://NAME`` so the real driver talks to it byte for byte, the simulated pan servo, and a
+:class:`SimCamera` that renders what the camera sees from the ground truth (robot pose, mount,
+pan angle). Everything shares one :class:`~onboard.clock.SimClock`; before each tick the rig
+advances the simulator to the clock's time, stops the robot at walls (and presses its bumper),
+and the camera renders at the new pose. The application code is the one that runs on robots.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import numpy as np
+
+from onboard.app import Robot, open_robot
+from onboard.clock import SimClock
+from onboard.config import Config
+from onboard.drivers.base import Camera, Frame, Pose2D
+from onboard.drivers.pan import SimPanServo
+from onboard.drivers.sim import SimRobot, make_simulator, register_simulator, unregister_simulator
+from onboard.sim.pose import CameraPose, camera_pose
+from onboard.sim.render import render
+from onboard.sim.world import World
+from onboard.teleop.bindings import Twist
+from onboard.teleop.source import TeleopSource
+from onboard.vision.camera import CameraModel
+
+
+class SimCamera(Camera):
+    """Renders the world from the robot's true camera pose at the clock's current time."""
+
+    def __init__(self, world: World, model: CameraModel, pose_now: Callable[[], CameraPose], clock: SimClock,
+                 noise: float = 0.0, seed: int = 0) -> None:
+        super().__init__(clock=clock, threaded=False)
+        self.where = "simulated camera"
+        self.world, self.model, self._pose_now = world, model, pose_now
+        self.noise = noise
+        self._rng = np.random.default_rng(seed)
+        self._seq = 0
+        self._last: Frame | None = None
+        #: the true camera pose of every frame rendered, by sequence number
+        self.poses: dict[int, CameraPose] = {}
+
+    def latest(self) -> Frame:
+        self.check()
+        now = self.clock()
+        if self._last is None or self._last.timestamp != now:
+            pose = self._pose_now()
+            image = render(self.world, self.model, pose, noise=self.noise,
+                           rng=self._rng if self.noise > 0 else None)
+            self._seq += 1
+            self.poses[self._seq] = pose
+            self._last = Frame(image, now, self._seq)
+        return self._last
+
+    def _close_hook(self) -> None:
+        self._last = None
+
+
+class SimRig:
+    """One simulated robot: protocol simulator + real drivers + rendered camera, on a SimClock."""
+
+    def __init__(self, name: str, cfg: Config, world: World, clock: SimClock, start: Pose2D, seed: int = 0) -> None:
+        self.name, self.world, self.clock = name, world, clock
+        self.sim: SimRobot = make_simulator(cfg.robot.kind, seed=seed, start_pose=start, slip_std=cfg.sim.slip_std)
+        register_simulator(name, self.sim)
+        self.cfg = dataclasses.replace(cfg, robot=dataclasses.replace(cfg.robot, port=f"simwire://{name}"))
+        self.radius = cfg.sim.robot_radius_m
+        self._t = clock.now()
+        self.bumps = 0
+        #: (time, true pose) after every advance: the ground-truth trajectory
+        self.trajectory: list[tuple[float, Pose2D]] = [(self._t, start)]
+        self.camera_model = CameraModel.from_config(cfg.camera)
+        camera = SimCamera(world, self.camera_model, self.camera_pose, clock, cfg.sim.image_noise, seed)
+        self.camera = camera
+        try:
+            self.robot: Robot = open_robot(self.cfg, clock=clock, threaded=False, camera=camera,
+                                           before_tick=self.advance)
+        except BaseException:
+            unregister_simulator(name)
+            raise
+        if not isinstance(self.robot.pan, SimPanServo):
+            raise TypeError(f"{name}: a simulated robot needs pan.kind sim, got {type(self.robot.pan).__name__}")
+        self.pan: SimPanServo = self.robot.pan
+        camera.latest()  # warm-up: builds the world's texture atlas and this camera's ray tables
+
+    @property
+    def pose(self) -> Pose2D:
+        """Where the robot really is."""
+        return self.sim.true_pose
+
+    def camera_pose(self) -> CameraPose:
+        """The true pose of the camera (for rendering and for scoring missions)."""
+        p = self.sim.true_pose
+        return camera_pose(p.x, p.y, p.theta, self.cfg.camera.mount, self.pan.true_angle)
+
+    def advance(self) -> None:
+        """Bring the simulator to the clock's time; a wall stops the robot and presses the bumper."""
+        now = self.clock.now()
+        dt = now - self._t
+        self._t = now
+        if dt <= 0:
+            return
+        before = self.sim.true_pose
+        self.sim.advance(dt)
+        after = self.sim.true_pose
+        if not self.world.is_free(after.x, after.y, self.radius):
+            self.sim.true_pose = before
+            if self.world.is_free(before.x, before.y, self.radius):
+                self.bumps += 1
+            self.sim.set_bump(left=True, right=True)
+        else:
+            self.sim.set_bump(left=False, right=False)
+        self.trajectory.append((now, self.sim.true_pose))
+
+    def close(self) -> None:
+        try:
+            self.robot.close()
+        finally:
+            unregister_simulator(self.name)
+
+
+class RouteTeleop(TeleopSource):
+    """A person driving the robot along a route with a joystick: pure pursuit on the true pose.
+
+    The operator sees the robot, so this uses the ground truth (a person is not localized in
+    the map); the commands go through the same driver path as a keyboard or gamepad.
+    """
+
+    def __init__(self, rig: SimRig, route: list[tuple[float, float]], speed: float, turn_rate: float,
+                 lookahead: float = 0.5, tolerance: float = 0.25) -> None:
+        if not route:
+            raise ValueError("a route needs at least one waypoint")
+        self.rig, self.route = rig, list(route)
+        self.speed, self.turn_rate = speed, turn_rate
+        self.lookahead, self.tolerance = lookahead, tolerance
+        self.index = 0
+
+    def command(self, now: float) -> Twist | None:
+        p = self.rig.pose
+        while self.index < len(self.route):
+            gx, gy = self.route[self.index]
+            if math.hypot(gx - p.x, gy - p.y) > self.lookahead or self.index == len(self.route) - 1:
+                break
+            self.index += 1
+        gx, gy = self.route[self.index]
+        dist = math.hypot(gx - p.x, gy - p.y)
+        if self.index == len(self.route) - 1 and dist < self.tolerance:
+            self._finish("route completed")
+            return None
+        heading = math.atan2(gy - p.y, gx - p.x)
+        err = math.atan2(math.sin(heading - p.theta), math.cos(heading - p.theta))
+        omega = max(-self.turn_rate, min(self.turn_rate, 2.0 * err))
+        v = self.speed * max(0.0, math.cos(err)) ** 2  # slow down in turns, turn in place when facing away
+        return Twist(v, omega)
