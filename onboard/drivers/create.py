@@ -85,6 +85,7 @@ class CreateBase(SerialMobileBase):
         self._poll_size = sum(self.model.packet_size(i) for i in self._ids)
         self._poll_buf = bytearray()
         self._poll_sent_t: float | None = None
+        self._last_poll_t = -1.0
         self._poll_corrupt = 0
         self._stream_t0 = 0.0
         self._last_sample_t = 0.0
@@ -189,9 +190,9 @@ class CreateBase(SerialMobileBase):
             self._poll_buf.clear()
             self._ser.reset_input_buffer()
             self._poll_sent_t = None
-        if now - self._last_sample_t >= UPDATE_PERIOD_S:
+        if now - self._last_poll_t >= UPDATE_PERIOD_S:
             self._write(encode_query_list(self._ids))
-            self._poll_sent_t = now
+            self._poll_sent_t = self._last_poll_t = now
 
     def _apply(self, values: dict[int, int], dt: float, now: float) -> None:
         wb = self.limits.wheel_base_m

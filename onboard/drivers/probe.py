@@ -112,7 +112,7 @@ def probe_camera(cfg: CameraConfig) -> Finding:
                                   else "no /dev/video* at all: is the webcam plugged in (lsusb)?")
             return Finding("camera", False, problem.found, fix)
     try:
-        camera = open_camera(cfg)
+        camera = open_camera(cfg, threaded=False)
     except DriverError as err:
         return Finding("camera", False, str(err), "check camera.device")
     try:
@@ -124,7 +124,7 @@ def probe_camera(cfg: CameraConfig) -> Finding:
             except DriverTimeout:
                 if time.monotonic() >= deadline:
                     raise
-                time.sleep(0.02)
+                camera.pump()  # grab one frame (a replay has its first one already)
         h, w = frame.image.shape[:2]
         return Finding("camera", True, f"{cfg.kind} {cfg.device}: {w}x{h} frames")
     except DriverError as err:

@@ -94,6 +94,7 @@ class SerialMobileBase(MobileBase):
         #: times the host-side motion watchdog stopped the wheels
         self.watchdog_stops = 0
         self._safety: SafetyStop | None = None
+        self._failure: DriverError | None = None
         self._last_hazard: str | None = None
         self._odom = Pose2D()
         self._origin = Pose2D()
@@ -112,11 +113,23 @@ class SerialMobileBase(MobileBase):
     # public ------------------------------------------------------------------------------------
 
     def drive(self, v: float, omega: float) -> tuple[float, float]:
-        """As :meth:`MobileBase.drive`; raises the latched SafetyStop (wheels kept stopped)."""
-        if self._safety is not None:
-            self.stop()
-            raise SafetyStop(str(self._safety))
-        return super().drive(v, omega)
+        """As :meth:`MobileBase.drive`; raises the latched SafetyStop (wheels kept stopped).
+
+        Atomic with the reader thread: once it has failed and stopped the wheels, no drive
+        command can slip in after its stop.
+        """
+        with self._lock:
+            self.check()
+            if self._safety is not None:
+                self.stop()
+                raise SafetyStop(str(self._safety))
+            return super().drive(v, omega)
+
+    def check(self) -> None:
+        """As :meth:`Device.check`; a link failure stays reported until the driver is reopened."""
+        super().check()
+        if self._failure is not None:
+            raise self._failure
 
     @property
     def safety(self) -> SafetyStop | None:
@@ -146,6 +159,8 @@ class SerialMobileBase(MobileBase):
     # periodic work -----------------------------------------------------------------------------
 
     def _pump_hook(self) -> None:
+        if self._failure is not None:
+            raise self._failure
         try:
             data = self._ser.read(4096)
         except (serial.SerialException, OSError) as err:
@@ -167,11 +182,13 @@ class SerialMobileBase(MobileBase):
             self.stop()
 
     def _fail(self, err: DriverError) -> None:
-        """Command a stop (best effort: the link may be gone) and raise ``err``."""
-        try:
-            self.stop()
-        except DriverError as stop_err:
-            log.warning("%s: could not command a stop: %s", self.where, stop_err)
+        """Mark the link failed, command a stop (best effort: it may be gone) and raise ``err``."""
+        with self._lock:
+            self._failure = err
+            try:
+                self.stop()
+            except DriverError as stop_err:
+                log.warning("%s: could not command a stop: %s", self.where, stop_err)
         raise err
 
     def _received(self, now: float) -> None:

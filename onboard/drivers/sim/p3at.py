@@ -70,6 +70,7 @@ class SimP3AT(SimRobot):
         self.max_v, self.max_w = float(MAX_VEL_MM_S), float(MAX_RVEL_DEG_S)
         #: the robot's own dead reckoning (mm, mm, rad), reset by SETO
         self.odometry = Pose2D()
+        #: commands received while open, by number (the handshake's SYNCs are not counted)
         self.command_counts: Counter[int] = Counter()
         self.watchdog_stops = 0
         self._last_command_t = 0.0
@@ -108,9 +109,9 @@ class SimP3AT(SimRobot):
     def _feed(self, data: bytes) -> None:
         for payload in self._decoder.feed(data):
             cmd, arg = parse_command(payload)
-            self.command_counts[cmd] += 1
             self._last_command_t = self.time
             if self.state == OPEN:
+                self.command_counts[cmd] += 1
                 self._command(cmd, arg)
             else:
                 self._sync(cmd)

@@ -15,6 +15,7 @@ from onboard.drivers.p3at import P3ATBase
 from onboard.drivers.serial_base import SerialMobileBase
 from onboard.drivers.sim import (
     PtyServer,
+    SimP3AT,
     SimRobot,
     TcpServer,
     make_simulator,
@@ -58,6 +59,13 @@ def served(kind: str, transport: str, **sim_kwargs: object) -> Iterator[tuple[Si
     server = PtyServer(sim) if transport == "pty" else TcpServer(sim)
     with server:
         yield sim, server.url if isinstance(server, TcpServer) else server.path
+
+
+def stop_commanded(sim: SimRobot) -> bool:
+    """The robot was told to stop (a Create stops at once; a P3-AT brakes to its zero target)."""
+    if isinstance(sim, SimP3AT):
+        return sim.target_v == 0.0 and sim.target_w == 0.0
+    return sim.wheel_speeds == (0.0, 0.0)
 
 
 def wait_until(predicate: Callable[[], object], timeout: float = 3.0, period: float = 0.01) -> bool:

@@ -1,0 +1,94 @@
+"""Clients we did not write drive our simulators: pycreate2 (PyPI) over a pty, and ARIA's wire
+sequence (bytes captured from ARIA in the protocol notes) over TCP as ARIA reaches AMRISim."""
+
+from __future__ import annotations
+
+import contextlib
+import gc
+import math
+import socket
+import time
+
+import pytest
+
+from onboard.drivers import arcos
+from onboard.drivers.arcos import Cmd
+from onboard.drivers.sim import PtyServer, SimCreate, SimP3AT, TcpServer
+
+pycreate2 = pytest.importorskip("pycreate2")
+
+
+def test_pycreate2_drives_the_simulated_create2(capsys: pytest.CaptureFixture[str]) -> None:
+    sim = SimCreate("create2")
+    with PtyServer(sim) as server:
+        bot = pycreate2.Create2(server.path)
+        bot.sleep_timer = 0.05  # its mode changes sleep 0.5 s each by default
+        bot.start()
+        bot.safe()  # also sends clearSongMemory: 4 x [140 n 1 70 0][141 n]
+        assert sim.mode == 2
+        bot.drive_direct(150, 100)  # right, left mm/s
+        time.sleep(0.5)
+        bot.drive_direct(0, 0)
+        sensors = bot.get_sensors()  # Sensors 142 of group 100, 80 unframed bytes
+        assert sensors.open_interface_mode == 2
+        assert sensors.voltage == sim.voltage_mv
+        assert (sensors.velocity_right, sensors.velocity_left) == (0, 0)
+        ticks_left, ticks_right = sensors.encoder_counts_left, sensors.encoder_counts_right
+        assert ticks_right > ticks_left > 0
+        assert (ticks_right - ticks_left) * sim.model.mm_per_tick / 235.0 == pytest.approx(sim.true_pose.theta,
+                                                                                           abs=0.02)
+        sim.set_bump(right=True)
+        bumps = bot.get_sensors().bumps_wheeldrops
+        # pycreate2 0.8.0 swaps the bump bits (its namedtuple is filled right-first): a known bug
+        assert (bumps.bump_left, bumps.bump_right) == (True, False)
+        del bot  # its __del__: drive stop, LEDs off, digit LEDs, songs, Stop (173)
+        gc.collect()
+        assert sim.mode == 0 and sim.opcode_counts[173] == 1 and sim.opcode_counts[164] == 1
+        assert sim.unknown_bytes == 0
+    capsys.readouterr()  # pycreate2 prints its port banner
+
+
+def _exchange(sock: socket.socket, packet: str | bytes, decoder: arcos.PacketDecoder,
+              collect_s: float | None = None) -> list[bytes]:
+    """Send a packet; return the first reply (within 1 s), or all replies within ``collect_s``."""
+    sock.sendall(bytes.fromhex(packet) if isinstance(packet, str) else packet)
+    deadline = time.monotonic() + (collect_s if collect_s is not None else 1.0)
+    out: list[bytes] = []
+    while time.monotonic() < deadline and not (out and collect_s is None):
+        with contextlib.suppress(TimeoutError):
+            out += decoder.feed(sock.recv(4096))
+    return out
+
+
+def test_aria_wire_sequence_over_tcp() -> None:
+    sim = SimP3AT(name="AMRISim-like", subclass="p3at")
+    with TcpServer(sim) as server, socket.create_connection(server.address, timeout=0.05) as sock:
+        dec = arcos.PacketDecoder()
+        assert _exchange(sock, b"WMS2\r" + bytes.fromhex("FA FB 03 00 00 00"), dec) == [b"\x00"]
+        assert _exchange(sock, "FA FB 03 01 00 01", dec) == [b"\x01"]
+        (sync2,) = _exchange(sock, "FA FB 03 02 00 02", dec)
+        name, robot_class, subclass = arcos.decode_sync2(sync2)
+        assert name == "AMRISim-like"
+        assert (robot_class, subclass.lower()) == ("Pioneer", "p3at")  # ARIA picks ArRobotP3AT + p3at.p
+        sock.sendall(bytes.fromhex("FA FB 06 01 3B 01 00 02 3B"))  # OPEN 1
+        replies = _exchange(sock, "FA FB 06 12 3B 01 00 13 3B", dec, collect_s=0.35)  # CONFIG 1
+        config = next(arcos.decode_config(p) for p in replies if p[0] == arcos.CONFIG_PACKET)
+        assert config["trans_vel_top"] > 0 and config["sip_cycle_ms"] == 100
+        # as seen on the wire after CONFIG: BATTERYINFO, SETV, SETA +-, SETRV, SETRA +-, ENABLE 1
+        for cmd, arg in ((Cmd.BATTERYINFO, 1), (Cmd.SETV, 1200), (Cmd.SETA, 300), (Cmd.SETA, -300),
+                         (Cmd.SETRV, 300), (Cmd.SETRA, 100), (Cmd.SETRA, -100)):
+            sock.sendall(arcos.command(cmd, arg))
+        sock.sendall(bytes.fromhex("FA FB 06 04 3B 01 00 05 3B"))  # ENABLE 1
+        sock.sendall(bytes.fromhex("FA FB 06 0B 3B C8 00 D3 3B"))  # VEL 200
+        sips = []
+        for _ in range(6):  # ARIA's state reflector: PULSE (or the motion command) every <= 500 ms
+            sips += [arcos.decode_sip(p) for p in _exchange(sock, arcos.command(Cmd.PULSE), dec, collect_s=0.3)
+                     if p[0] in arcos.SIP_TYPES]
+        assert len(sips) >= 12  # a SIP every 100 ms
+        assert sips[-1].moving and sips[-1].left_vel == sips[-1].right_vel == 200
+        # in 0.465-mm units ("p3at"), at most one SIP cycle (20 mm at 200 mm/s) behind the robot
+        assert 0 <= sim.odometry.x - sips[-1].x * 0.465 <= 20 + 15
+        assert math.isclose(sim.v, 200.0)
+        sock.sendall(bytes.fromhex("FA FB 06 04 3B 00 00 04 3B") + bytes.fromhex("FA FB 06 02 3B 01 00 03 3B"))
+        time.sleep(0.2)
+        assert sim.state == "idle" and not sim.motors_enabled and sim.v == 0
