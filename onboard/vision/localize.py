@@ -8,14 +8,17 @@ so a camera with other intrinsics or tilt localizes in the same map). A vertex i
 the inliers reach ``vision.min_inliers``; the most inliers wins.
 
 Verification runs in vote order and stops once the best accepted inlier count reaches the next
-candidate's votes: inliers never exceed votes, so no later candidate could win.
+candidate's votes: inliers never exceed votes, so no later candidate could win. Candidates are
+verified without the Levenberg-Marquardt polish (RANSAC's inlier count is what decides);
+``refine=True`` polishes the winner's geometry for a controller that uses its epipoles.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
+import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -67,14 +70,13 @@ class Verification:
     query_index: IntArray  # rows of the query's features
     feature: IntArray  # DB feature ids
     vertex_xy: FloatArray  # canonical coordinates of the vertex's appearances
-
-    @property
-    def inliers(self) -> int:
-        return self.two_view.inliers
+    inliers: int
+    inlier_mask: NDArray[np.bool_]
+    min_inliers: int
 
     @property
     def accepted(self) -> bool:
-        return self.two_view.status in ACCEPTED
+        return self.two_view.status in ACCEPTED and self.inliers >= self.min_inliers
 
 
 @dataclass(frozen=True)
@@ -116,9 +118,7 @@ class LocalizeResult:
     def ok(self) -> bool:
         return self.status == "ok"
 
-    @property
-    def inlier_mask(self) -> NDArray[np.bool_]:
-        return self.two_view.inlier_mask if self.two_view is not None else np.zeros(0, bool)
+    inlier_mask: NDArray[np.bool_] = field(default_factory=lambda: np.zeros(0, bool))
 
 
 @dataclass
@@ -166,8 +166,14 @@ class Localizer:
         qi = ev.matches.query[m]
         xa = ev.query.canonical[qi]
         xb = self.db.appearance_xy(ev.votes.appearance[sel])
-        tv = estimate_essential(xa, xb, self.params, ev.query.focal, self.focal_of(vertex))
-        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb)
+        focal_b = self.focal_of(vertex)
+        tv = estimate_essential(xa, xb, self.params, ev.query.focal, focal_b, refine=False)
+        inliers, mask = tv.inliers, tv.inlier_mask
+        if tv.status == "no_baseline":  # same place: count the matches explained by the rotation alone
+            mask = rotation_inliers(xa, xb, self.params.threshold_px, float(np.sqrt(ev.query.focal * focal_b)))
+            inliers = int(mask.sum())
+        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb, inliers, mask,
+                           self.params.min_inliers)
         ev.verified[vertex] = ver
         return ver
 
@@ -185,7 +191,7 @@ class Localizer:
                 break
             self.verify(ev, int(v))
 
-    def localize(self, query: Query, n_vertices: int) -> tuple[LocalizeResult, Evidence | None]:
+    def localize(self, query: Query, n_vertices: int, refine: bool = False) -> tuple[LocalizeResult, Evidence | None]:
         """Vote, verify the top ``max_candidates``, accept the most inliers (>= min_inliers)."""
         n = len(query)
         if n == 0:
@@ -194,7 +200,14 @@ class Localizer:
             return LocalizeResult("empty_map", None, n_features=n), None
         ev = self.evidence(query, n_vertices)
         self.verify_candidates(ev, self.max_candidates)
-        return result_from(ev, self.params.min_inliers), ev
+        res = result_from(ev, self.params.min_inliers)
+        if refine and res.ok and res.two_view is not None and res.two_view.status == "ok":
+            assert res.verified_vertex is not None
+            tv = estimate_essential(res.query_xy, res.vertex_xy, self.params, query.focal,
+                                    self.focal_of(res.verified_vertex), refine=True)
+            if tv.status == "ok":
+                res = replace(res, two_view=tv, inliers=tv.inliers, inlier_mask=tv.inlier_mask)
+        return res, ev
 
 
 def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
@@ -216,5 +229,19 @@ def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, in
         return LocalizeResult(status, vertex, top_votes, 0, **common)  # type: ignore[arg-type]
     return LocalizeResult("ok", best.vertex if vertex is None else vertex, best.votes, best.inliers,
                           verified_vertex=best.vertex, two_view=best.two_view, query_index=best.query_index,
+                          inlier_mask=best.inlier_mask,
                           query_xy=ev.query.canonical[best.query_index], vertex_xy=best.vertex_xy,
                           **common)  # type: ignore[arg-type]
+
+
+def rotation_inliers(xa: FloatArray, xb: FloatArray, threshold_px: float, focal: float) -> NDArray[np.bool_]:
+    """Matches consistent with x_b ~ H x_a (a rotation, or a view of a plane), by RANSAC.
+
+    Used when the baseline vanishes (the same place seen again): E is then undefined and its
+    cheirality test rejects every point, but the views are the same place and a homography in
+    canonical coordinates (H = R for a pure rotation) counts the supporting matches.
+    """
+    if len(xa) < 4:
+        return np.zeros(len(xa), bool)
+    _, mask = cv2.findHomography(xa, xb, cv2.RANSAC, 2.0 * threshold_px / focal)
+    return mask.ravel().astype(bool) if mask is not None else np.zeros(len(xa), bool)

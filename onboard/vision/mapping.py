@@ -181,9 +181,9 @@ class Mapper:
             self._extractor = FeatureExtractor(self.vision.sift)
         return Query.from_features(self._extractor.extract(frame), cam)
 
-    def localize(self, frame: Frame, camera: CameraModel | None = None) -> LocalizeResult:
-        """Where is this frame? Never changes the map."""
-        return self.localizer.localize(self.query(frame, camera), self.n_vertices)[0]
+    def localize(self, frame: Frame, camera: CameraModel | None = None, *, refine: bool = False) -> LocalizeResult:
+        """Where is this frame? Never changes the map. ``refine``: LM-polish the winner's E/epipoles."""
+        return self.localizer.localize(self.query(frame, camera), self.n_vertices, refine)[0]
 
     def process(self, frame: Frame, source: str, camera: CameraModel | None = None) -> LocalizeResult:
         """Localize, and insert the frame as a keyframe when the policy says so (one transaction)."""

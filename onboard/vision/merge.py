@@ -16,6 +16,7 @@ import sqlite3
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -24,7 +25,7 @@ from onboard.errors import MapFileError
 from onboard.vision.features import Features
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
-from onboard.vision.mapstore import MapStore, camera_from_dict
+from onboard.vision.mapstore import MapStore, StoredMap, camera_from_dict
 
 log = logging.getLogger(__name__)
 
@@ -45,9 +46,8 @@ def merge_maps(a: str | Path, b: str | Path, out: str | Path, vision: VisionConf
     a, b, out = Path(a), Path(b), Path(out)
     if out.exists():
         raise MapFileError(f"{out}: already exists (choose another -o)")
-    if out.resolve() in (a.resolve(), b.resolve()):
-        raise MapFileError(f"{out}: the output must be a new file")
-    with MapStore.open(a, readonly=True) as src_a:
+    with MapStore.open(a, readonly=True) as src_a, MapStore.open(b, readonly=True) as src_b:
+        stored_b = src_b.load()  # checks B before anything is written
         dst = sqlite3.connect(str(out))
         try:
             src_a.conn.backup(dst)
@@ -55,32 +55,35 @@ def merge_maps(a: str | Path, b: str | Path, out: str | Path, vision: VisionConf
             raise MapFileError(f"{out}: cannot write ({err})") from err
         finally:
             dst.close()
-        meta = src_a.meta
-    store = MapStore.open(out)
-    mapper = Mapper(store, camera_from_dict(meta["camera"]), vision, str(meta["robot"]), map_cfg)
+        try:
+            return _link(src_b, stored_b, out, vision, map_cfg, progress, src_a.meta)
+        except BaseException:
+            for f in (out, out.with_name(out.name + "-wal"), out.with_name(out.name + "-shm")):
+                f.unlink(missing_ok=True)
+            raise
+
+
+def _link(src_b: MapStore, stored_b: StoredMap, out: Path, vision: VisionConfig | None, map_cfg: MapConfig | None,
+          progress: Callable[[int, int], None] | None, meta: dict[str, Any]) -> MergeResult:
+    mapper = Mapper(MapStore.open(out), camera_from_dict(meta["camera"]), vision, str(meta["robot"]), map_cfg)
     n_a = mapper.n_vertices
     cross = 0
     vertex_map: dict[int, int] = {}
     try:
-        with MapStore.open(b, readonly=True) as src_b:
-            stored_b = src_b.load()
-            records = stored_b.vertices
-            for i, rec in enumerate(records):
-                apps, desc = src_b.vertex_appearances(rec)
-                feats = Features(apps.pixel.astype(np.float32), apps.scale.astype(np.float32),
-                                 apps.orientation.astype(np.float32), desc)
-                q = Query(feats, apps.canonical, rec.camera)
-                res = mapper.insert(q, rec.source, robot=rec.robot, thumbnail=src_b.thumbnail(rec.id))
-                if res.vertex is None:
-                    raise MapFileError(f"{b}: vertex {rec.id} has no features")
-                vertex_map[rec.id] = res.vertex
-                cross += sum(1 for v, _ in res.edges if v < n_a)
-                if progress is not None:
-                    progress(i + 1, len(records))
-            b_edges = [(vertex_map[x], vertex_map[y], w) for x, y, w in stored_b.edges]
-        mapper.add_edges(b_edges)
-        log.info("merged %s (%d vertices) and %s (%d vertices): %d edges join them", a, n_a, b,
-                 len(vertex_map), cross)
+        for i, rec in enumerate(stored_b.vertices):
+            apps, desc = src_b.vertex_appearances(rec)
+            feats = Features(apps.pixel.astype(np.float32), apps.scale.astype(np.float32),
+                             apps.orientation.astype(np.float32), desc)
+            res = mapper.insert(Query(feats, apps.canonical, rec.camera), rec.source, robot=rec.robot,
+                                thumbnail=src_b.thumbnail(rec.id))
+            if res.vertex is None:
+                raise MapFileError(f"{src_b.path}: vertex {rec.id} has no features")
+            vertex_map[rec.id] = res.vertex
+            cross += sum(1 for v, _ in res.edges if v < n_a)
+            if progress is not None:
+                progress(i + 1, len(stored_b.vertices))
+        mapper.add_edges([(vertex_map[x], vertex_map[y], w) for x, y, w in stored_b.edges])
+        log.info("merged %d + %d vertices into %s: %d edges join the two maps", n_a, len(vertex_map), out, cross)
         return MergeResult(mapper.n_vertices, mapper.n_features, mapper.n_edges, cross, vertex_map)
     finally:
         mapper.close()

@@ -1,0 +1,101 @@
+"""The map file: reopen keeps everything; corrupt, truncated, foreign files are clear errors."""
+
+from __future__ import annotations
+
+import sqlite3
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from onboard.bench.featureworld import CorridorWorld
+from onboard.config import config_from_dict
+from onboard.errors import MapFileError
+from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import SCHEMA_VERSION, MapStore
+from tests.unit.map.conftest import CAM, CAM_OTHER, MapperFactory, build_corridor
+
+
+def _built(make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> Path:
+    m = make_mapper("built.map")
+    build_corridor(m, world, [0.0, 2.0, 4.0, 6.0])
+    m.close()
+    return tmp_path / "built.map"
+
+
+def test_reopen_restores_db_graph_and_cameras(make_mapper: MapperFactory, world: CorridorWorld,
+                                              tmp_path: Path) -> None:
+    m = make_mapper("a.map")
+    build_corridor(m, world, [0.0, 2.0, 4.0])
+    rng = np.random.default_rng(0)
+    m.insert(world.view(6.0, CAM_OTHER, rng).features, "other-robot", camera=CAM_OTHER, robot="r2")
+    q = world.view(3.0, CAM, np.random.default_rng(1)).features
+    before = m.localize(q)
+    state = (m.n_vertices, m.n_features, m.db.n_appearances, sorted(m.graph.edges()))
+    m.close()
+    with Mapper(MapStore.open(tmp_path / "a.map"), CAM) as again:
+        assert (again.n_vertices, again.n_features, again.db.n_appearances, sorted(again.graph.edges())) == state
+        assert again.vertex(3).camera == CAM_OTHER and again.vertex(3).robot == "r2"
+        assert again.vertex(0).robot == "r1" and again.vertex(0).source == "z=0"
+        after = again.localize(q)
+        assert (after.vertex, after.votes, after.inliers) == (before.vertex, before.votes, before.inliers)
+        assert again.store.meta["schema_version"] == SCHEMA_VERSION and again.store.meta["robot"] == "r1"
+
+
+def test_missing_empty_text_and_foreign_files(tmp_path: Path) -> None:
+    with pytest.raises(MapFileError, match=r"nope\.map: no such map file"):
+        MapStore.open(tmp_path / "nope.map")
+    (tmp_path / "empty.map").write_bytes(b"")
+    with pytest.raises(MapFileError, match=r"empty\.map: not an onboard map file"):
+        MapStore.open(tmp_path / "empty.map")
+    (tmp_path / "notes.map").write_text("these are not the maps you are looking for\n" * 10)
+    with pytest.raises(MapFileError, match=r"notes\.map: not an onboard map file"):
+        MapStore.open(tmp_path / "notes.map")
+    conn = sqlite3.connect(tmp_path / "other.db")
+    conn.execute("CREATE TABLE t (x)")
+    conn.commit()
+    conn.close()
+    with pytest.raises(MapFileError, match=r"other\.db: not an onboard map file \(foreign SQLite"):
+        MapStore.open(tmp_path / "other.db")
+
+
+def test_other_schema_version(make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> None:
+    path = _built(make_mapper, world, tmp_path)
+    conn = sqlite3.connect(path)
+    conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION + 1}")
+    conn.close()
+    with pytest.raises(MapFileError, match=f"schema version {SCHEMA_VERSION + 1}"):
+        MapStore.open(path)
+
+
+def test_truncated_file(make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> None:
+    path = _built(make_mapper, world, tmp_path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(MapFileError, match=r"built\.map: (corrupt|damaged)"), MapStore.open(path) as store:
+        Mapper(store, CAM)
+
+
+def test_corrupt_pages(make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> None:
+    path = _built(make_mapper, world, tmp_path)
+    data = bytearray(path.read_bytes())
+    page = 4096
+    rng = np.random.default_rng(0)
+    for p in range(2, len(data) // page, 3):  # scribble over every third page (not the header page)
+        data[p * page + 100:p * page + 400] = rng.integers(0, 256, 300, dtype=np.uint8).tobytes()
+    path.write_bytes(bytes(data))
+    with pytest.raises(MapFileError, match=r"built\.map: corrupt"), MapStore.open(path) as store:
+        Mapper(store, CAM)
+
+
+def test_create_refuses_an_existing_file_and_mapper_open_extends(make_mapper: MapperFactory,
+                                                                 world: CorridorWorld, tmp_path: Path) -> None:
+    path = _built(make_mapper, world, tmp_path)
+    with pytest.raises(MapFileError, match="already exists"):
+        MapStore.create(path, robot="x", camera=CAM, settings={})
+    cfg = config_from_dict({"camera": {"fx": 300.0, "fy": 300.0, "cx": 160.0, "cy": 120.0}})
+    with Mapper.open(path, cfg) as m:
+        assert m.n_vertices == 4
+        m.insert(world.view(8.0, CAM, np.random.default_rng(2)).features, "z=8")
+    with Mapper.open(path, cfg, readonly=True) as m:
+        assert m.n_vertices == 5 and m.vertex(4).source == "z=8"
