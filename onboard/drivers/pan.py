@@ -185,13 +185,19 @@ class PhidgetPanServo(PanUnit):
         self.center_position, self.position_per_deg = center_position, position_per_deg
         self.failsafe_ms = failsafe_ms
         self._detached = False
-        factory = rcservo_factory or _load_rcservo_class()
         try:
+            factory = rcservo_factory or _load_rcservo_class()
             self._servo = factory()
+        except DriverError:  # DriverUnavailable: no phidget22 (a DriverError is an OSError: test it first)
+            self._closed = True
+            raise
         except OSError as err:  # the bundled libphidget22 loads libusb on first use
             self._closed = True
             raise DriverError(f"{self.where}: the Phidget22 library cannot load ({err}): "
                               "install libusb (apt-get install libusb-1.0-0)") from err
+        except Exception as err:  # anything else the SDK raises while creating the channel
+            self._closed = True
+            raise DriverError(f"{self.where}: cannot create the RCServo channel: {err}") from err
         try:
             self._attach(serial_number, channel, attach_timeout_s)
             self._configure(min_deg, max_deg, speed_deg_s, accel_deg_s2, min_pulse_us, max_pulse_us)

@@ -100,7 +100,11 @@ class SerialMobileBase(MobileBase):
         self._origin = Pose2D()
         self._sensors = BaseSensors()
         self._last_tx_t = clock()
-        self._ser = open_port(port, baud)
+        try:
+            self._ser = open_port(port, baud)
+        except DriverError:
+            self._closed = True  # nothing to stop or close
+            raise
         try:
             self._connect(time.monotonic() + connect_timeout_s)
         except BaseException:
@@ -240,10 +244,15 @@ class SerialMobileBase(MobileBase):
         except DriverError as err:
             log.warning("%s: could not stop the robot while closing: %s", self.where, err)
         finally:
+            # pyserial's socket:// close skips socket.close() when shutdown() fails on a dropped
+            # connection, leaking the descriptor: close the socket ourselves as well
+            sock = getattr(self._ser, "_socket", None)
             try:
                 self._ser.close()
             except (serial.SerialException, OSError) as err:
                 log.debug("%s: close: %s", self.where, err)
+            if sock is not None:
+                sock.close()
 
     def _close_hook(self) -> None:
         self._v = self._w = 0.0

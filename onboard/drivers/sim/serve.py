@@ -18,13 +18,14 @@ import socket
 import threading
 import time
 import tty
+from abc import ABC, abstractmethod
 
 from onboard.drivers.sim.device import SimRobot
 
 log = logging.getLogger(__name__)
 
 
-class RealTimeServer:
+class RealTimeServer(ABC):
     """Base: the real-time pump thread; transports fill in waiting, reading and sending."""
 
     #: longest wait for input before the simulator is advanced again
@@ -79,17 +80,21 @@ class RealTimeServer:
             log.exception("%s stopped", type(self).__name__)
             self._stop.set()
 
+    @abstractmethod
     def _receive(self, timeout: float) -> bytes:
-        raise NotImplementedError
+        """Bytes from the client within ``timeout`` (b"" if none)."""
 
+    @abstractmethod
     def _send(self, data: bytes) -> None:
-        raise NotImplementedError
+        """Bytes to the client (dropped if it does not read)."""
 
+    @abstractmethod
     def _hang_up(self) -> None:
-        raise NotImplementedError
+        """Drop the link (the simulator was disconnected)."""
 
+    @abstractmethod
     def _release(self) -> None:
-        raise NotImplementedError
+        """Free the transport."""
 
 
 class PtyServer(RealTimeServer):

@@ -24,17 +24,17 @@ def cli(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess[str]:
 
 @contextmanager
 def sim_device(*args: str) -> Iterator[tuple[subprocess.Popen[str], str]]:
-    proc = subprocess.Popen([sys.executable, "-m", "onboard", "sim", "device", *args], stdin=subprocess.PIPE,
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO)
-    try:
-        assert proc.stdout is not None
-        first = proc.stdout.readline().strip()
-        assert first, proc.stderr.read() if proc.stderr else ""
-        yield proc, first
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-        proc.wait(timeout=10)
+    with subprocess.Popen([sys.executable, "-m", "onboard", "sim", "device", *args], stdin=subprocess.PIPE,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=REPO) as proc:
+        try:
+            assert proc.stdout is not None
+            first = proc.stdout.readline().strip()
+            assert first, proc.stderr.read() if proc.stderr else ""
+            yield proc, first
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+            proc.wait(timeout=10)
 
 
 def command(proc: subprocess.Popen[str], line: str) -> str | None:

@@ -48,6 +48,7 @@ def test_sim_servo_is_deterministic_given_the_clock() -> None:
                 servo.set_target(math.radians(45 if k % 40 == 0 else -30))
             clock.advance(1 / 15)
             out.append(servo.true_angle)
+        servo.close()
         return out
 
     assert run() == run()
@@ -61,6 +62,7 @@ def test_sim_servo_limits_and_rate_command() -> None:
     assert servo.angle() == pytest.approx(math.radians(30))
     target = servo.set_rate(-10.0, 0.1)  # rate clamped to 60 deg/s
     assert target == pytest.approx(math.radians(30 - 6))
+    servo.close()
 
 
 def test_sim_servo_failsafe_disengages_when_the_host_stops() -> None:
@@ -74,6 +76,7 @@ def test_sim_servo_failsafe_disengages_when_the_host_stops() -> None:
     clock.advance(2.0)  # the host went quiet: stops after 0.5 s
     assert not servo.engaged
     assert math.degrees(servo.true_angle) == pytest.approx(15.0, abs=0.2)
+    servo.close()
 
 
 def test_fixed_pan_stays_at_zero() -> None:
