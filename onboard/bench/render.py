@@ -40,14 +40,17 @@ CELL_M = 0.2
 WEBCAM_NOISE, WEBCAM_BLUR = 2.0, 0.7
 
 
-def run(frames: int = 200, views: int = 30, seed: int = 0, width: int = 320, height: int = 240,
-        fx: float = 300.0, mount: MountConfig | None = None) -> dict[str, Any]:
-    """Run the benchmark on one core; returns a JSON-ready dict."""
+def run(frames: int = 200, views: int = 30, seed: int = 0, camera: CameraModel | None = None,
+        mount: MountConfig | None = None) -> dict[str, Any]:
+    """Run the benchmark on one core; returns a JSON-ready dict.
+
+    Default camera: 320 x 240, fx = fy = 300, no distortion, 0.3 m high, level (a Create).
+    """
     cv2.setNumThreads(1)
     mount = mount or MountConfig(height_m=0.3, tilt_deg=0.0)
+    camera = camera or CameraModel(300.0, 300.0, 160.0, 120.0, tilt_rad=math.radians(mount.tilt_deg),
+                                   height_m=mount.height_m)
     world = default_world(seed)
-    camera = CameraModel(fx, fx, width / 2, height / 2, width=width, height=height,
-                         tilt_rad=math.radians(mount.tilt_deg), height_m=mount.height_m)
     t0 = time.perf_counter()
     world_atlas(world)
     build_s = time.perf_counter() - t0
@@ -59,8 +62,9 @@ def run(frames: int = 200, views: int = 30, seed: int = 0, width: int = 320, hei
     counts = np.array([len(extractor.extract(_webcam(world, camera, camera_pose(*world.random_free_pose(
         rng, ROBOT_RADIUS_M), mount), rng))) for _ in range(frames)])
     return {
-        "world": world.name, "seed": seed, "camera": {"width": width, "height": height, "fx": fx,
-                                                      "height_m": mount.height_m, "tilt_deg": mount.tilt_deg},
+        "world": world.name, "seed": seed,
+        "camera": {"width": camera.width, "height": camera.height, "fx": camera.fx, "fy": camera.fy,
+                   "distortion": list(camera.distortion), "height_m": mount.height_m, "tilt_deg": mount.tilt_deg},
         "threads": 1, "texture_build_s": round(build_s, 3),
         "frames": frames,
         "fps": round(1000.0 / plain["p50"], 1), "ms": plain,

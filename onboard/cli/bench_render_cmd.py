@@ -6,8 +6,10 @@ import argparse
 
 from onboard.bench.render import run
 from onboard.cli.output import emit_json, progress, table
+from onboard.config import load_config
 from onboard.sim.preview import write_preview
 from onboard.sim.world import default_world
+from onboard.vision.camera import CameraModel
 
 
 def _positive(text: str) -> int:
@@ -22,14 +24,20 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--frames", type=_positive, default=200, help="renders timed and views counted (default 200)")
     p.add_argument("--views", type=_positive, default=30, help="places compared for distinctiveness (default 30)")
     p.add_argument("--seed", type=int, default=0, help="world texture and pose seed")
+    p.add_argument("--config", help="robot config whose camera (intrinsics, distortion, mount) to use")
+    p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--preview", metavar="OUT.png", help="also write a top-down map with a few rendered views")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(handler=_run)
 
 
 def _run(args: argparse.Namespace) -> int:
+    camera, mount = None, None
+    if args.config or args.overrides:
+        cfg = load_config(args.config, args.overrides)
+        camera, mount = CameraModel.from_config(cfg.camera), cfg.camera.mount
     progress(f"bench render: {args.frames} frames, {args.views} places, seed {args.seed} (one core)")
-    doc = run(frames=args.frames, views=args.views, seed=args.seed)
+    doc = run(frames=args.frames, views=args.views, seed=args.seed, camera=camera, mount=mount)
     if args.preview:
         write_preview(args.preview, default_world(args.seed))
     if args.json:
@@ -46,5 +54,7 @@ def _run(args: argparse.Namespace) -> int:
         ("matches different places (median / max)",
          f"{d['different_place_matches']['median']:.0f} / {d['different_place_matches']['max']}"),
         ("top-1 place recognition", f"{d['top1_recognition']:.2f}"),
+        ("verified inliers same place (median)", f"{d['same_place_verified_inliers']['median']:.0f}"),
+        ("false verifications (different places)", f"{d['false_verifications']} of {d['different_pairs']}"),
     ], header=("render benchmark", "value"))
     return 0
