@@ -1,11 +1,16 @@
 """Seeded procedural textures for the simulated world, packed into one mip-mapped atlas.
 
 Every wall face gets its own non-repetitive picture so that each place looks different
-(perceptual aliasing would break appearance-based localization): painted plaster with smooth
-light variation, framed posters of random shapes, blobs and printed text, notices, stickers,
-scribbles and labels, all drawn with OpenCV from ``numpy.random.default_rng([seed, face])``,
-so the same seed gives the same world on every machine and nothing is downloaded. The floor
-is tiled with random tile shades, stains and scuffs; the ceiling has panels and lights.
+(perceptual aliasing would break appearance-based localization): speckled plaster with smooth
+light variation and small stickers (the detail seen up close), framed posters of random shapes,
+blobs and printed text, notices, shapes, scribbles and labels (the detail seen from afar), all
+drawn with OpenCV from ``numpy.random.default_rng([seed, 1, face])``, so a seed always gives the
+same world (bit for bit with the same OpenCV build) and nothing is downloaded. The floor is
+terrazzo tiles of random shades with flecks, stains and scuffs; the ceiling has panels and lights.
+
+Why procedural and not photographs: measured with ``onboard bench render``, walls papered with
+the 28 real photographs available to the project (each reused ~10 times over 89 m of wall)
+gave 111 false place verifications in 750 different-place pairs; these textures gave 0-1.
 
 Resolution: walls :data:`WALL_TEXELS_PER_M` (at 0.5 m a 320 x 240 camera with fx = 300 sees
 1.7 mm a pixel, so a texel spans about 2.3 pixels), floor and ceiling :data:`FLOOR_TEXELS_PER_M`.
