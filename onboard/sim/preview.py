@@ -121,6 +121,10 @@ def write_preview(path: str | Path, world: World,
     """Write :func:`preview_image` as a PNG (default views: :func:`default_views`)."""
     p = Path(path)
     image = preview_image(world, default_views(world) if views is None else views)
-    if not cv2.imwrite(str(p), image):
-        raise InputFileError(f"{p}: cannot write the preview image")
+    try:
+        written = cv2.imwrite(str(p), image)
+    except cv2.error as err:  # an extension OpenCV has no encoder for
+        raise InputFileError(f"{p}: cannot write the preview image (use a .png name)") from err
+    if not written:
+        raise InputFileError(f"{p}: cannot write the preview image (does the folder exist?)")
     return p
