@@ -102,6 +102,9 @@ class P3ATBase(SerialMobileBase):
                 log.info("%s: no CONFIG packet: using the subclass defaults", self.where)
                 break
             self._handle(payload, self.clock())
+        for payload in self._pending:  # SIPs that came with the CONFIG packet
+            self._handle(payload, self.clock())
+        self._pending.clear()
         lim = self.limits
         accel = max(1, round(lim.max_accel_m_s2 * 1000))
         rot_accel = max(1, round(math.degrees(lim.max_turn_accel_rad_s2)))
@@ -179,6 +182,8 @@ class P3ATBase(SerialMobileBase):
         if first:
             self._origin = self._odom
         battery_dv = sip.battery_x10 if sip.battery_x10 else sip.battery_dv
+        # which segment is left or right depends on the bumper ring fitted: any segment counts as
+        # both sides (the raw bits are in extra)
         bumped = bool(sip.front_bumpers or sip.rear_bumpers)
         extra: dict[str, float] = {"front_bumpers": float(sip.front_bumpers), "rear_bumpers": float(sip.rear_bumpers),
                                    "flags": float(sip.flags)}

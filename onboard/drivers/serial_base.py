@@ -171,19 +171,23 @@ class SerialMobileBase(MobileBase):
             self._fail(DriverError(f"{self.where}: read failed ({err}): the device vanished "
                                    "(unplugged, powered off or the server closed)"))
         now = self.clock()
-        with self._lock:
-            if data:
-                self._on_bytes(data, now)
-            self._periodic(now)
+        try:
+            with self._lock:
+                if data:
+                    self._on_bytes(data, now)
+                self._periodic(now)
+            v, w = self.commanded
+            if (v or w) and now - self._last_cmd_t > self.command_timeout_s:
+                log.warning("%s: no drive command for %.2f s: stopping the wheels", self.where,
+                            now - self._last_cmd_t)
+                self.watchdog_stops += 1
+                self.stop()
+        except DriverError as err:  # a write (keep-alive, poll, stop) failed: the link is gone
+            self._fail(err)
         if now - self._last_rx_t > self.receive_timeout_s:
             self._fail(DriverTimeout(
                 f"{self.where}: no valid data from the robot for {now - self._last_rx_t:.2f} s "
                 f"(robot.receive_timeout_s = {self.receive_timeout_s}): {self._silence_hint()}"))
-        v, w = self.commanded
-        if (v or w) and now - self._last_cmd_t > self.command_timeout_s:
-            log.warning("%s: no drive command for %.2f s: stopping the wheels", self.where, now - self._last_cmd_t)
-            self.watchdog_stops += 1
-            self.stop()
 
     def _fail(self, err: DriverError) -> None:
         """Mark the link failed, command a stop (best effort: it may be gone) and raise ``err``."""
