@@ -14,8 +14,10 @@ from onboard.errors import SafetyStop, UserInputError
 
 #: drive command rate (a command each tick keeps the host-side watchdog quiet)
 DRIVE_HZ = 20.0
-#: after the stop, let the last sensor packets arrive before reading odometry
-SETTLE_S = 0.3
+#: after the stop: wait this long at most for the wheels to report zero speed ...
+STOP_WAIT_S = 3.0
+#: ... then let the last sensor packets arrive before reading odometry
+SETTLE_S = 0.25
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
@@ -61,6 +63,9 @@ def _drive(args: argparse.Namespace) -> int:
                 break
             time.sleep(1.0 / DRIVE_HZ)
         base.stop()
+        settle_end = time.monotonic() + STOP_WAIT_S  # a P3-AT brakes on board: wait for the wheels
+        while time.monotonic() < settle_end and (base.sensors().left_speed_m_s or base.sensors().right_speed_m_s):
+            time.sleep(0.02)
         time.sleep(SETTLE_S)
         odom = base.odometry()
         sensors = base.sensors()
