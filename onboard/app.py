@@ -21,6 +21,7 @@ every exit path: the loop's emergency stop, its shutdown callbacks and :meth:`Ro
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -42,7 +43,7 @@ from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
 from onboard.errors import DriverError, PlanningError, SafetyStop
 from onboard.loop import Loop, LoopReport, Tick
 from onboard.runlog import RunHeader, RunLogWriter, TickRecord
-from onboard.service import Notifier
+from onboard.service import Notifier, StopOnSignals
 from onboard.teleop.source import TeleopSource
 from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor, Features, match_ratio
@@ -255,20 +256,16 @@ class Sweep:
     settle_ticks: int = 0
 
     @classmethod
-    def around(cls, pan: PanUnit, start: float, step_deg: float = 30.0) -> Sweep:
+    def around(cls, pan: PanUnit, start: float, step_deg: float = 25.0) -> Sweep:
+        """From ``start`` to the nearer pan limit, then across to the other one, in steps."""
         step = math.radians(step_deg)
+        lo, hi = pan.min_rad, pan.max_rad
+        first, second = (lo, hi) if start - lo < hi - start else (hi, lo)
         angles = [start]
-        k = 1
-        while len(angles) < 32:
-            added = False
-            for sign in (1.0, -1.0):
-                a = start + sign * k * step
-                if pan.min_rad - 1e-9 <= a <= pan.max_rad + 1e-9:
-                    angles.append(a)
-                    added = True
-            if not added:
-                break
-            k += 1
+        for end in (first, second):
+            a = angles[-1]
+            n = max(1, math.ceil(abs(end - a) / step))
+            angles += [a + (end - a) * k / n for k in range(1, n + 1)]
         return cls(angles)
 
     @property
@@ -307,7 +304,8 @@ class NavigationMode:
         self.finished: str | None = None
         cfg = robot.cfg
         self.control = cfg.control
-        self.params = RansacParams.from_config(cfg.vision)
+        # the servo keeps working down to control.min_matches inliers (a map link needs vision.min_inliers)
+        self.params = dataclasses.replace(RansacParams.from_config(cfg.vision), min_inliers=cfg.control.min_matches)
         self.ratio = cfg.vision.ratio
         self.perception = Perception(cfg, robot.camera_model)
         self.servo = FourStageServo(cfg.control, UnicycleParams.from_config(cfg))
@@ -340,10 +338,15 @@ class NavigationMode:
         return ins.vertex
 
     def _plan_from(self, vertex: int) -> None:
-        """Dijkstra from the current vertex; the last waypoint is the goal image itself."""
+        """Dijkstra from the vertex the robot localized at to the goal's.
+
+        The first waypoint is that vertex itself: its view verified from here, so the servo has
+        the overlap it needs (the next vertex along the path may not be visible yet). The last
+        waypoint is the goal image itself, not its vertex: that is the view to reach.
+        """
         path = plan(self.mapper.graph, vertex, self.goal_vertex).path
         self.outcome.path = path
-        targets = [Target.of_vertex(self.mapper, v) for v in path[1:-1]]
+        targets = [Target.of_vertex(self.mapper, v) for v in path[:-1]]
         targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
         self.waypoints = targets
         self.state = self.servo.initial_state()
@@ -524,8 +527,8 @@ class LoopSettings:
     runlog_path: Path | None = None
     notifier: Notifier | None = None
     on_status: Callable[[str], None] | None = None
-    #: called as a stop request right after the loop exists (e.g. StopOnSignals wiring)
-    on_loop: Callable[[Loop], None] | None = None
+    #: SIGTERM/SIGINT/SIGHUP request a clean stop (a service or a terminal run; not in-process missions)
+    handle_signals: bool = False
 
 
 class _Mode(Protocol):
@@ -547,8 +550,6 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
                             status=mode.status, on_status=settings.on_status)
     for label, fn in shutdown:
         loop.add_shutdown(fn, label)
-    if settings.on_loop is not None:
-        settings.on_loop(loop)
 
     def step(tick: Tick) -> TickRecord:
         record = mode.step(tick)
@@ -556,7 +557,10 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
             loop.stop(mode.finished)
         return record
 
-    return loop.run(step)
+    if not settings.handle_signals:
+        return loop.run(step)
+    with StopOnSignals(loop.stop):
+        return loop.run(step)
 
 
 def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: LoopSettings) -> RunResult:

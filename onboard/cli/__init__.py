@@ -17,6 +17,7 @@ from onboard.errors import OnboardError, UserInputError
 
 #: command modules, each with register(subparsers); imported when the parser is built
 COMMAND_MODULES = (
+    "onboard.cli.demo_cmd",
     "onboard.cli.config_cmd",
     "onboard.cli.geometry_cmd",
     "onboard.cli.map_cmd",

@@ -27,7 +27,7 @@ from onboard.clock import SimClock
 from onboard.config import Config, load_config
 from onboard.drivers.base import Pose2D
 from onboard.errors import ConfigError, PlanningError
-from onboard.sim.pose import CameraPose, camera_pose
+from onboard.sim.pose import CameraPose
 from onboard.sim.render import render
 from onboard.sim.rig import RouteTeleop, SimRig
 from onboard.sim.world import World, default_world
@@ -82,6 +82,7 @@ class MissionResult:
     goal_image: np.ndarray | None = None
     final_image: np.ndarray | None = None
     goal_pose: CameraPose | None = None
+    keyframes: dict[int, tuple[float, float]] = field(default_factory=dict)  # vertex -> camera ground position
     map_path: Path | None = None
     navigation_runlog: Path | None = None
 
@@ -183,6 +184,7 @@ def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Pa
         map_rig, poses, map_seconds = build_map(world, mapper_cfg, map_path, seed=seed,
                                                 runlog=work / "mapping.jsonl" if out_dir else None)
         result.mapper_trajectory = map_rig.trajectory
+        result.keyframes = {v: (float(p.position[0]), float(p.position[1])) for v, p in poses.items()}
         result.mapping_wall_seconds = time.perf_counter() - t_wall
         if not poses:
             result.reason = "mapping produced no keyframes"

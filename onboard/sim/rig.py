@@ -17,7 +17,7 @@ from collections.abc import Callable
 import numpy as np
 
 from onboard.app import Robot, open_robot
-from onboard.clock import SimClock
+from onboard.clock import Clock
 from onboard.config import Config
 from onboard.drivers.base import Camera, Frame, Pose2D
 from onboard.drivers.pan import SimPanServo
@@ -33,7 +33,7 @@ from onboard.vision.camera import CameraModel
 class SimCamera(Camera):
     """Renders the world from the robot's true camera pose at the clock's current time."""
 
-    def __init__(self, world: World, model: CameraModel, pose_now: Callable[[], CameraPose], clock: SimClock,
+    def __init__(self, world: World, model: CameraModel, pose_now: Callable[[], CameraPose], clock: Clock,
                  noise: float = 0.0, seed: int = 0) -> None:
         super().__init__(clock=clock, threaded=False)
         self.where = "simulated camera"
@@ -64,7 +64,7 @@ class SimCamera(Camera):
 class SimRig:
     """One simulated robot: protocol simulator + real drivers + rendered camera, on a SimClock."""
 
-    def __init__(self, name: str, cfg: Config, world: World, clock: SimClock, start: Pose2D, seed: int = 0) -> None:
+    def __init__(self, name: str, cfg: Config, world: World, clock: Clock, start: Pose2D, seed: int = 0) -> None:
         self.name, self.world, self.clock = name, world, clock
         self.sim: SimRobot = make_simulator(cfg.robot.kind, seed=seed, start_pose=start, slip_std=cfg.sim.slip_std)
         register_simulator(name, self.sim)

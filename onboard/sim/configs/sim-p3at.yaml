@@ -33,6 +33,9 @@ pan:
   speed_deg_s: 100.0
   accel_deg_s2: 400.0
   failsafe_ms: 0
+vision:
+  keyframe:
+    max_shared_features: 100        # denser keyframes: overlap for the other robot's camera
 control:
   loop_hz: 10
   stall_timeout_s: 30.0             # simulated time stands still while a tick computes

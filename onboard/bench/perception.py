@@ -1,0 +1,86 @@
+"""Perception-step benchmark: SIFT + localization of 320x240 frames against a ~10k-feature map.
+
+Frames are rendered from the simulated world along the corridor loop (real OpenCV SIFT on real
+pixels); the map is built from every other frame through the robot's own localize-or-insert, and
+the frames in between are the queries. One core (cv2 and BLAS threads limited by the caller's
+environment; set OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 for a strict one-core figure).
+Target (DESIGN.md section 6): >= 60 Hz for SIFT + localization.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from onboard.config import Config
+from onboard.sim.pose import camera_pose
+from onboard.sim.render import render
+from onboard.sim.world import default_world
+from onboard.vision.camera import CameraModel
+from onboard.vision.features import FeatureExtractor
+from onboard.vision.localize import Query
+from onboard.vision.mapping import Mapper
+
+
+def _frames(cfg: Config, n: int, seed: int) -> list[np.ndarray]:
+    world = default_world(seed)
+    camera = CameraModel.from_config(cfg.camera)
+    route = world.loop_route(spacing=0.1)
+    step = max(1, len(route) // n)
+    frames = []
+    for k in range(0, len(route) - 1, step):
+        (x, y), (x2, y2) = route[k], route[k + 1]
+        frames.append(render(world, camera, camera_pose(x, y, math.atan2(y2 - y, x2 - x), cfg.camera.mount)))
+    return frames[:n]
+
+
+def run(cfg: Config, *, target_features: int = 10_000, queries: int = 100, seed: int = 0) -> dict[str, Any]:
+    """Build a map up to ``target_features`` and time SIFT and localization on held-out frames."""
+    cv2.setNumThreads(1)
+    frames = _frames(cfg, 2 * queries + 400, seed)
+    camera = CameraModel.from_config(cfg.camera)
+    extractor = FeatureExtractor(cfg.vision.sift)
+    with tempfile.TemporaryDirectory() as tmp, Mapper.open(Path(tmp) / "bench.sqlite", cfg,
+                                                           synchronous="OFF") as mapper:
+        build = frames[0::2]
+        t0 = time.perf_counter()
+        used = 0
+        for k, img in enumerate(build):
+            mapper.process(Query.from_features(extractor.extract(img), camera), f"frame {k}")
+            used += 1
+            if mapper.n_features >= target_features:
+                break
+        build_s = time.perf_counter() - t0
+        held_out = frames[1::2][:queries]
+        sift_ms, loc_ms, ok = [], [], 0
+        for img in held_out:
+            t1 = time.perf_counter()
+            q = Query.from_features(extractor.extract(img), camera)
+            t2 = time.perf_counter()
+            res = mapper.localize(q)
+            t3 = time.perf_counter()
+            sift_ms.append(1000 * (t2 - t1))
+            loc_ms.append(1000 * (t3 - t2))
+            ok += int(res.ok)
+        step_ms = np.array(sift_ms) + np.array(loc_ms)
+        return {
+            "map": {"vertices": mapper.n_vertices, "features": mapper.n_features, "frames_used": used,
+                    "build_seconds": round(build_s, 3)},
+            "queries": len(held_out),
+            "localized_share": round(ok / max(1, len(held_out)), 3),
+            "sift_ms": _pct(sift_ms), "localize_ms": _pct(loc_ms), "step_ms": _pct(list(step_ms)),
+            "step_hz": round(1000.0 / float(np.median(step_ms)), 1),
+            "target_hz": 60,
+        }
+
+
+def _pct(values: list[float]) -> dict[str, float]:
+    a = np.asarray(values, float)
+    return {"p50": round(float(np.median(a)), 2), "p95": round(float(np.percentile(a, 95)), 2),
+            "max": round(float(a.max()), 2)}

@@ -1,0 +1,74 @@
+"""``onboard sim mission`` and ``onboard sim campaign``: heterogeneous missions in the rendered world."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from onboard.cli.output import emit_json, progress, table
+from onboard.errors import UserInputError
+from onboard.sim.mission import ROBOTS, MissionResult, run_campaign, run_mission
+
+
+def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
+    m = ssub.add_parser("mission", help="one mission: a robot maps, another with a different camera navigates")
+    m.add_argument("--mapper", choices=ROBOTS, default="create")
+    m.add_argument("--navigator", choices=ROBOTS, default="p3at")
+    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--json", action="store_true", help="print one JSON document")
+    m.add_argument("--out", metavar="DIR", help="keep the map, run logs and pictures in DIR")
+    m.set_defaults(handler=_mission)
+    c = ssub.add_parser("campaign", help="N random missions: success rate, final errors, failures by reason")
+    c.add_argument("--missions", type=int, default=50)
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--json", action="store_true", help="print one JSON document")
+    c.set_defaults(handler=_campaign)
+
+
+def mission_report(result: MissionResult, out: Path | None, as_json: bool) -> int:
+    """Print a mission's summary and write its pictures (shared with ``onboard demo``)."""
+    doc = result.summary()
+    if out is not None:
+        from onboard.sim.pictures import write_mission_pictures
+        pictures = [str(p) for p in write_mission_pictures(result, out)]
+        if result.navigation_runlog is not None:
+            pictures += _profiles(result.navigation_runlog, out / "error_profiles.png")
+        doc["pictures"] = pictures
+    if as_json:
+        emit_json(doc)
+    else:
+        table([(k, v) for k, v in doc.items()])
+    return 0 if result.success else 1
+
+
+def _profiles(runlog: Path, out: Path) -> list[str]:
+    """The navigation run's error profiles (matplotlib; skipped with a note when it is missing)."""
+    try:
+        from onboard.cli.plot_cmd import draw
+        from onboard.runlog import read_runlog
+        fig = draw(read_runlog(runlog))
+    except ModuleNotFoundError:
+        progress("error profiles not drawn: pip install onboard[plot]")
+        return []
+    fig.savefig(out, dpi=80)
+    return [str(out)]
+
+
+def _mission(args: argparse.Namespace) -> int:
+    if args.mapper == args.navigator:
+        progress(f"note: mapper and navigator are both {args.mapper} (not a heterogeneous mission)")
+    out = Path(args.out) if args.out else None
+    result = run_mission(args.mapper, args.navigator, args.seed, out_dir=out, progress=progress)
+    return mission_report(result, out, args.json)
+
+
+def _campaign(args: argparse.Namespace) -> int:
+    if args.missions < 1:
+        raise UserInputError(f"--missions {args.missions}: must be at least 1")
+    result = run_campaign(args.missions, args.seed, progress=progress)
+    doc = result.summary()
+    if args.json:
+        emit_json(doc)
+    else:
+        table([(k, v) for k, v in doc.items() if k != "runs"])
+    return 0
