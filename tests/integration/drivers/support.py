@@ -34,7 +34,7 @@ def limits(kind: str) -> BaseLimits:
 
 
 def open_driver(kind: str, port: str, *, clock: Callable[[], float] = time.monotonic, threaded: bool = True,
-                command_timeout_s: float = 0.5, receive_timeout_s: float = 0.5, connect_timeout_s: float = 2.0,
+                command_timeout_s: float = 0.5, receive_timeout_s: float = 1.0, connect_timeout_s: float = 2.0,
                 **kwargs: object) -> SerialMobileBase:
     """The real driver for ``kind`` on ``port``."""
     common = dict(limits=limits(kind), command_timeout_s=command_timeout_s, receive_timeout_s=receive_timeout_s,
