@@ -8,6 +8,10 @@ real hardware runs when the environment names it, and is skipped otherwise:
 * ``ONBOARD_HIL_PHIDGET`` (the servo's serial number, or "any"; ``ONBOARD_HIL_PHIDGET_CHANNEL``, default 0)
 
 On hardware the robot moves: about 5 cm forward while turning left, on the floor, nothing near it.
+The hardware path can be rehearsed on out-of-process simulators::
+
+    onboard sim device create2 --pty          # prints e.g. /dev/pts/4
+    ONBOARD_HIL_CREATE_PORT=/dev/pts/4 pytest tests/hil -m hil
 """
 
 from __future__ import annotations
@@ -79,10 +83,11 @@ def _stopped(base: SerialMobileBase) -> bool:
 
 class TestMobileBaseContract:
     def test_reports_sane_sensors(self, base: SerialMobileBase) -> None:
-        assert wait_until(lambda: base.sensors().timestamp > 0.0)
+        # the first packets may predate ENABLE (a P3-AT's SIP says "disabled" until it is handled)
+        assert wait_until(lambda: base.sensors().mode in ("safe", "enabled"))
         s = base.sensors()
         assert 5.0 < s.battery_v < 30.0
-        assert s.hazard is None and s.mode in ("safe", "enabled")
+        assert s.hazard is None
         assert base.safety is None
 
     def test_drives_forward_turning_left_and_stops(self, base: SerialMobileBase) -> None:
