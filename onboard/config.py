@@ -189,9 +189,9 @@ class MapConfig:
     ann_threshold: int = spec(2000, lo=0, hi=10**9, doc="measured: HNSW overtakes exact at ~1-2k features")
     db_rule: Literal["place", "paper"] = spec(
         "place", doc="feature match rule: ratio test vs a neighbour from another place, or the paper's 2-NN")
-    hnsw_m: int = spec(8, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")
-    hnsw_ef_search: int = spec(64, lo=4, hi=4096, doc="faiss HNSW search breadth (recall vs latency)")
-    hnsw_ef_construction: int = spec(40, lo=4, hi=4096)
+    hnsw_m: int = spec(12, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")
+    hnsw_ef_search: int = spec(48, lo=4, hi=4096, doc="faiss HNSW search breadth (recall vs latency)")
+    hnsw_ef_construction: int = spec(100, lo=4, hi=4096, doc="faiss HNSW build breadth (recall vs insert cost)")
 
 
 @dataclass(frozen=True)

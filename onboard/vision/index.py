@@ -134,7 +134,7 @@ class HnswIndex:
 
     kind = "hnsw"
 
-    def __init__(self, m: int = 8, ef_search: int = 64, ef_construction: int = 40) -> None:
+    def __init__(self, m: int = 12, ef_search: int = 48, ef_construction: int = 100) -> None:
         faiss = self._faiss = load_faiss()
         self._index = faiss.IndexHNSWSQ(DIM, faiss.ScalarQuantizer.QT_8bit_direct, m)
         self._index.hnsw.efConstruction = ef_construction
