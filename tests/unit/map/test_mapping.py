@@ -149,3 +149,18 @@ def test_localize_never_writes(make_mapper: MapperFactory, world: CorridorWorld,
             ro.process(world.view(30.0, CAM, np.random.default_rng(7)).features, "z=30")
         assert ro.n_vertices == 3
     assert (tmp_path / "ro.map").read_bytes() == before
+
+
+def test_refined_geometry_points_at_the_vertex_camera(make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    """The pairs feed the controller: E from them puts the vertex's camera along the corridor."""
+    m = make_mapper()
+    build_corridor(m, world, ZS)
+    for zq in (2.9, 5.2):
+        res = m.localize(world.view(zq, CAM_OTHER, np.random.default_rng(8)).features, camera=CAM_OTHER,
+                         refine=True)
+        assert res.ok and res.verified_vertex is not None
+        dz = _z(m, res.verified_vertex) - zq
+        tv = res.two_view
+        assert tv is not None and tv.status == "ok" and tv.baseline_in_a is not None
+        assert np.sign(dz) * tv.baseline_in_a[2] > 0.98  # straight ahead, or straight behind
+        assert res.inlier_mask.sum() == res.inliers == tv.inliers
