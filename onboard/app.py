@@ -132,14 +132,23 @@ class View:
 
 
 class Perception:
-    """SIFT on a frame, tilt-corrected to canonical coordinates with the robot's camera model."""
+    """The first two stages of every tick: grab the latest frame, SIFT it, tilt-correct it."""
 
-    def __init__(self, cfg: Config, camera: CameraModel) -> None:
-        self.camera = camera
-        self.extractor = FeatureExtractor(cfg.vision.sift)
+    def __init__(self, robot: Robot) -> None:
+        self.robot = robot
+        self.extractor = FeatureExtractor(robot.cfg.vision.sift)
 
     def see(self, frame: Frame) -> View:
-        return View(frame, Query.from_features(self.extractor.extract(frame.image), self.camera))
+        """SIFT features of ``frame`` in canonical coordinates of the robot's camera."""
+        return View(frame, Query.from_features(self.extractor.extract(frame.image), self.robot.camera_model))
+
+    def tick(self, tick: Tick) -> View:
+        """Stages ``grab`` (pump the devices, latest frame) and ``perceive`` (SIFT, canonical coords)."""
+        with tick.stage("grab"):
+            self.robot.pump()
+            frame = self.robot.camera.latest()
+        with tick.stage("perceive"):
+            return self.see(frame)
 
 
 def drive(robot: Robot, v: float, omega: float) -> str | None:
@@ -168,7 +177,7 @@ class MappingMode:
         self.robot, self.mapper, self.teleop = robot, mapper, teleop
         #: set when the run should end (the loop is asked to stop after this tick)
         self.finished: str | None = None
-        self.perception = Perception(robot.cfg, robot.camera_model)
+        self.perception = Perception(robot)
         self.vertex: int | None = None
         self.keyframes = 0
         self.hazard: str | None = None
@@ -179,13 +188,9 @@ class MappingMode:
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
-        with tick.stage("grab"):
-            robot.pump()
-            frame = robot.camera.latest()
-        with tick.stage("perceive"):
-            view = self.perception.see(frame)
+        view = self.perception.tick(tick)
         with tick.stage("map"):
-            res = self.mapper.process(view.query, f"frame {frame.seq}")
+            res = self.mapper.process(view.query, f"frame {view.frame.seq}")
             if res.vertex is not None:
                 self.vertex = res.vertex
             self.keyframes += int(res.inserted)
@@ -307,7 +312,7 @@ class NavigationMode:
         # the servo keeps working down to control.min_matches inliers (a map link needs vision.min_inliers)
         self.params = dataclasses.replace(RansacParams.from_config(cfg.vision), min_inliers=cfg.control.min_matches)
         self.ratio = cfg.vision.ratio
-        self.perception = Perception(cfg, robot.camera_model)
+        self.perception = Perception(robot)
         self.servo = FourStageServo(cfg.control, UnicycleParams.from_config(cfg))
         self.goal_query, self.goal_label = goal_query, goal_label
         self.max_replans = max_replans
@@ -368,11 +373,7 @@ class NavigationMode:
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
-        with tick.stage("grab"):
-            robot.pump()
-            frame = robot.camera.latest()
-        with tick.stage("perceive"):
-            view = self.perception.see(frame)
+        view = self.perception.tick(tick)
         phi = robot.pan.angle()
         cmd = Command(0.0, 0.0, 0.0)
         event: str | None = None

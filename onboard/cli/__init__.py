@@ -8,11 +8,11 @@ failed, 2 bad input (config, files, arguments) with a message saying what to fix
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 from collections.abc import Sequence
 
 from onboard import __version__
+from onboard.cli.family import register_modules
 from onboard.errors import OnboardError, UserInputError
 
 #: command modules, each with register(subparsers); imported when the parser is built
@@ -37,14 +37,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="onboard", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--version", action="version", version=f"onboard {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
-    for name in COMMAND_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name == name:
-                continue  # a command family not built yet
-            raise
-        module.register(sub)
+    register_modules(sub, COMMAND_MODULES)
     return parser
 
 

@@ -6,7 +6,8 @@ Each benchmark registers its own sub-subcommand from its module; targets are in 
 from __future__ import annotations
 
 import argparse
-import importlib
+
+from onboard.cli.family import register_modules
 
 BENCH_MODULES = (
     "onboard.cli.bench_render_cmd",
@@ -19,11 +20,4 @@ BENCH_MODULES = (
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("bench", help="benchmarks (print JSON with --json)")
     bsub = p.add_subparsers(dest="bench_command", metavar="BENCHMARK", required=True)
-    for name in BENCH_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name == name:
-                continue  # not built yet
-            raise
-        module.register(bsub)
+    register_modules(bsub, BENCH_MODULES)

@@ -8,7 +8,8 @@ Each level registers its own sub-subcommand from its module: ``sim servo`` (pape
 from __future__ import annotations
 
 import argparse
-import importlib
+
+from onboard.cli.family import register_modules
 
 SIM_MODULES = (
     "onboard.cli.sim_servo_cmd",
@@ -20,11 +21,4 @@ SIM_MODULES = (
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("sim", help="simulations: servo (Fig. 6), device (protocol robots), mission, campaign")
     ssub = p.add_subparsers(dest="sim_command", metavar="LEVEL", required=True)
-    for name in SIM_MODULES:
-        try:
-            module = importlib.import_module(name)
-        except ModuleNotFoundError as err:
-            if err.name == name:
-                continue  # not built yet
-            raise
-        module.register(ssub)
+    register_modules(ssub, SIM_MODULES)
