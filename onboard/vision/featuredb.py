@@ -211,11 +211,18 @@ class FeatureDB:
         self.app_y.extend(xy[:, 1])
 
     def load(self, descriptors: NDArray[np.uint8], app_feature: NDArray[np.integer],
-             app_vertex: NDArray[np.integer], app_xy: NDArray[np.floating]) -> None:
-        """Bulk-load a stored DB (features by id, appearances by row): rebuilds index and lists."""
+             app_vertex: NDArray[np.integer], app_xy: NDArray[np.floating],
+             index_cache: tuple[bytes, int] | None = None) -> None:
+        """Bulk-load a stored DB (features by id, appearances by row): rebuilds index and lists.
+
+        ``index_cache``: a serialized search graph and how many of the features it holds.
+        """
         f = np.asarray(app_feature, np.intp)
         n = len(descriptors)
-        self.index.add(descriptors)
+        if index_cache is None:
+            self.index.load(descriptors)
+        else:
+            self.index.load(descriptors, *index_cache)
         rows = np.arange(len(f), dtype=np.int32)
         order = np.lexsort((rows, f))  # by feature, then row: each feature's list in insertion order
         fo = f[order]

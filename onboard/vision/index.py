@@ -166,6 +166,18 @@ class HnswIndex:
         if len(d):
             self._index.add(d)
 
+    def serialize(self) -> bytes:
+        return bytes(self._faiss.serialize_index(self._index))
+
+    def restore(self, data: bytes) -> None:
+        """Replace the graph by a serialized one (keeps this index's efSearch)."""
+        ef = self.ef_search
+        index = self._faiss.deserialize_index(np.frombuffer(data, np.uint8))
+        if index.d != DIM or not hasattr(index, "hnsw"):
+            raise ValueError("not an HNSW index of 128-d descriptors")
+        self._index = index
+        self.ef_search = ef
+
     def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
         q = np.ascontiguousarray(np.asarray(query, np.float32).reshape(-1, DIM))
         if len(q) == 0 or len(self) == 0:
@@ -225,3 +237,30 @@ class SearchIndex:
     def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
         """k nearest DB features of each query row: ``(index, dist2)``, ascending, -1/inf pad."""
         return self._backend.search(query, k)
+
+    @property
+    def cache_params(self) -> str:
+        """What a serialized graph must have been built with to be reused."""
+        return f"hnsw M={self.cfg.hnsw_m} efConstruction={self.cfg.hnsw_ef_construction}"
+
+    def serialize(self) -> bytes | None:
+        """The HNSW graph as bytes (stored in the map file so opening skips the rebuild)."""
+        return self._backend.serialize() if isinstance(self._backend, HnswIndex) else None
+
+    def load(self, descriptors: NDArray[np.uint8], cached: bytes | None = None, cached_count: int = 0) -> None:
+        """Fill an empty index with the DB's descriptors, reusing a serialized graph of the first
+        ``cached_count`` ones when given (then only the rest are added: e.g. after a crash)."""
+        if cached is not None and 0 < cached_count <= len(descriptors) and self.cfg.index != "exact" \
+                and cached_count >= min(self.cfg.ann_threshold, len(descriptors)) and faiss_available():
+            hnsw = self._hnsw()
+            try:
+                hnsw.restore(cached)
+            except (RuntimeError, ValueError) as err:
+                log.warning("search index cache unusable (%s): rebuilding", err)
+            else:
+                if len(hnsw) == cached_count:
+                    self._backend = hnsw
+                    self._backend.add(descriptors[cached_count:])
+                    return
+                log.warning("search index cache holds %d features, not %d: rebuilding", len(hnsw), cached_count)
+        self.add(descriptors)

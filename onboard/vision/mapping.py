@@ -118,7 +118,19 @@ class Mapper:
             raise
 
     def close(self) -> None:
-        self.store.close()
+        """Store the search graph (so the next open skips the rebuild), then close the file."""
+        try:
+            if not self.store.readonly and self.store.is_open:
+                self._save_index()
+        finally:
+            self.store.close()
+
+    def _save_index(self) -> None:
+        if self.store.index_cache_info() == (self.db.index.cache_params, self.n_features):
+            return
+        data = self.db.index.serialize()
+        if data is not None:
+            self.store.write_index_cache(self.db.index.cache_params, len(self.db.index), data)
 
     def __enter__(self) -> Mapper:
         return self
@@ -131,7 +143,8 @@ class Mapper:
         stored = self.store.load()
         for v in stored.vertices:
             self._add_vertex_record(v)
-        self.db.load(stored.descriptors, stored.app_feature, stored.app_vertex, stored.app_canonical)
+        self.db.load(stored.descriptors, stored.app_feature, stored.app_vertex, stored.app_canonical,
+                     self.store.index_cache(self.db.index.cache_params))
         for a, b, w in stored.edges:
             if not (0 <= a < len(self.vertices) and 0 <= b < len(self.vertices)):
                 raise MapFileError(f"{self.store.path}: damaged map file: edge {a}-{b} to a missing vertex")

@@ -51,6 +51,9 @@ CREATE TABLE edges (
   a INTEGER NOT NULL REFERENCES vertices(id), b INTEGER NOT NULL REFERENCES vertices(id),
   inliers INTEGER NOT NULL, PRIMARY KEY (a, b), CHECK (a < b)) WITHOUT ROWID;
 """
+#: an accelerator, not map data: the serialized search graph of the first ``features`` features
+INDEX_CACHE = """CREATE TABLE IF NOT EXISTS index_cache (
+  id INTEGER PRIMARY KEY CHECK (id = 0), params TEXT NOT NULL, features INTEGER NOT NULL, data BLOB NOT NULL)"""
 TABLES = ("meta", "vertices", "features", "appearances", "edges")
 
 
@@ -128,7 +131,7 @@ class MapStore:
             conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             with _transaction(conn):
-                for stmt in SCHEMA.split(";"):
+                for stmt in [*SCHEMA.split(";"), INDEX_CACHE]:
                     if stmt.strip():
                         conn.execute(stmt)
                 meta = {"schema_version": SCHEMA_VERSION, "created": time.time(), "robot": robot,
@@ -168,6 +171,8 @@ class MapStore:
                 result = [r[0] for r in conn.execute("PRAGMA quick_check")]
                 if result != ["ok"]:
                     raise MapFileError(f"{p}: corrupt map file: {'; '.join(result[:3])}")
+            if not readonly:
+                conn.execute(INDEX_CACHE)
             store = cls(p, conn, readonly)
         except sqlite3.Error as err:
             raise MapFileError(f"{p}: corrupt or truncated map file ({err})") from err
@@ -191,6 +196,10 @@ class MapStore:
 
     def __exit__(self, *exc: object) -> None:
         self.close()
+
+    @property
+    def is_open(self) -> bool:
+        return self._conn is not None
 
     @property
     def conn(self) -> sqlite3.Connection:
@@ -243,6 +252,31 @@ class MapStore:
         desc = np.frombuffer(b"".join(r[7] for r in rows), np.uint8).reshape(-1, 128) if rows \
             else np.zeros((0, 128), np.uint8)
         return Appearances(num[:, 0].astype(np.intp), num[:, 1:3], num[:, 3:5], num[:, 5], num[:, 6]), desc
+
+    def index_cache(self, params: str) -> tuple[bytes, int] | None:
+        """The stored search graph when it was built with ``params``, and its feature count."""
+        try:
+            rows = self.conn.execute("SELECT params, features, data FROM index_cache").fetchall()
+        except sqlite3.Error:  # no cache table (read-only open of a file without one)
+            return None
+        if not rows or rows[0][0] != params:
+            return None
+        return bytes(rows[0][2]), int(rows[0][1])
+
+    def index_cache_info(self) -> tuple[str, int] | None:
+        """(params, features) of the stored search graph, without reading it."""
+        try:
+            rows = self.conn.execute("SELECT params, features FROM index_cache").fetchall()
+        except sqlite3.Error:
+            return None
+        return (str(rows[0][0]), int(rows[0][1])) if rows else None
+
+    def write_index_cache(self, params: str, features: int, data: bytes) -> None:
+        try:
+            with _transaction(self.conn):
+                self.conn.execute("INSERT OR REPLACE INTO index_cache VALUES (0, ?, ?, ?)", (params, features, data))
+        except sqlite3.Error as err:
+            raise MapFileError(f"{self.path}: cannot write the search index cache ({err})") from err
 
     def thumbnail(self, vertex: int) -> bytes | None:
         rows = self._query("SELECT thumbnail FROM vertices WHERE id = ?", (vertex,))

@@ -11,6 +11,7 @@ import pytest
 from onboard.bench.featureworld import CorridorWorld
 from onboard.config import config_from_dict
 from onboard.errors import MapFileError
+from onboard.vision.index import faiss_available
 from onboard.vision.mapping import Mapper
 from onboard.vision.mapstore import SCHEMA_VERSION, MapStore
 from tests.unit.map.conftest import CAM, CAM_OTHER, MapperFactory, build_corridor
@@ -99,3 +100,32 @@ def test_create_refuses_an_existing_file_and_mapper_open_extends(make_mapper: Ma
         m.insert(world.view(8.0, CAM, np.random.default_rng(2)).features, "z=8")
     with Mapper.open(path, cfg, readonly=True) as m:
         assert m.n_vertices == 5 and m.vertex(4).source == "z=8"
+
+
+@pytest.mark.skipif(not faiss_available(), reason="faiss (the ann extra) is not installed")
+def test_search_graph_is_cached_in_the_file_and_topped_up_after_a_crash(
+        make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path,
+        caplog: pytest.LogCaptureFixture) -> None:
+    m = make_mapper("c.map", map={"ann_threshold": 500})
+    build_corridor(m, world, [0.0, 2.0, 4.0])
+    assert m.db.index.kind == "hnsw"
+    q = world.view(3.0, CAM, np.random.default_rng(1)).features
+    before = m.localize(q)
+    m.close()  # writes the graph
+    cfg = config_from_dict({"map": {"ann_threshold": 500}})
+    with MapStore.open(tmp_path / "c.map") as store:
+        assert store.index_cache_info() == ("hnsw M=12 efConstruction=100", m.n_features)
+        again = Mapper(store, CAM, map_cfg=cfg.map)
+        assert again.db.index.kind == "hnsw" and len(again.db.index) == m.n_features
+        assert again.localize(q).vertex == before.vertex
+        # a keyframe written, then the process dies before close(): the cache is one keyframe behind
+        again.insert(world.view(6.0, CAM, np.random.default_rng(2)).features, "z=6")
+        n = again.n_features
+    with MapStore.open(tmp_path / "c.map") as store:
+        assert store.index_cache_info()[1] < n  # type: ignore[index]
+        topped = Mapper(store, CAM, map_cfg=cfg.map)
+        assert len(topped.db.index) == n and topped.localize(q).vertex == before.vertex
+        store.conn.execute("UPDATE index_cache SET data = zeroblob(1000)")  # a damaged cache
+    with MapStore.open(tmp_path / "c.map") as store, caplog.at_level("WARNING"):
+        rebuilt = Mapper(store, CAM, map_cfg=cfg.map)
+        assert len(rebuilt.db.index) == n and "rebuilding" in caplog.text
