@@ -186,7 +186,7 @@ class MapConfig:
 
     file: str = spec("map.sqlite")
     index: Literal["auto", "exact", "hnsw"] = spec("auto", doc="auto = exact below ann_threshold features")
-    ann_threshold: int = spec(2000, lo=0, hi=10**9, doc="measured: HNSW overtakes exact at ~1-2k features")
+    ann_threshold: int = spec(4000, lo=0, hi=10**9, doc="measured: HNSW search overtakes exact at ~3k features")
     db_rule: Literal["place", "paper"] = spec(
         "place", doc="feature match rule: ratio test vs a neighbour from another place, or the paper's 2-NN")
     hnsw_m: int = spec(12, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")

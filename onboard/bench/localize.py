@@ -32,10 +32,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from onboard.bench.featureworld import CorridorWorld, descriptor_pool
+from onboard.bench.featureworld import CorridorWorld, descriptor_pool, procedural_texture
 from onboard.config import MapConfig, VisionConfig
 from onboard.vision.camera import CameraModel
 from onboard.vision.featuredb import FeatureMatches
+from onboard.vision.features import FeatureExtractor
 from onboard.vision.index import SearchIndex, faiss_available
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
@@ -83,11 +84,12 @@ def run(settings: BenchSettings, progress: Progress) -> dict[str, Any]:
     cv2.setNumThreads(1)
     pool, source = descriptor_pool(settings.descriptors, settings.seed)
     progress(f"descriptors: {len(pool)} from {source}")
-    out: dict[str, Any] = {"fig5": [], "scaling": [], "rules": [], "ann_threshold": [],
+    out: dict[str, Any] = {"fig5": [], "scaling": [], "rules": [], "ann_threshold": [], "build_42": {},
                            "setup": {"descriptors": source, "spacing_m": settings.spacing,
                                      "queries_per_checkpoint": settings.queries,
                                      "index": "hnsw" if faiss_available() else "exact"}}
     out["ann_threshold"] = ann_threshold(pool, settings, progress)
+    out["build_42"] = build_42(pool, settings, progress)
     with tempfile.TemporaryDirectory(prefix="onboard-bench-") as tmp:
         for rule in settings.rules:
             world = CorridorWorld(seed=settings.seed, pool=pool)
@@ -120,6 +122,32 @@ def ann_threshold(pool: np.ndarray, settings: BenchSettings, progress: Progress)
         rows.append(row)
         progress(f"ann threshold: {row}")
     return rows
+
+
+def build_42(pool: np.ndarray, settings: BenchSettings, progress: Progress) -> dict[str, Any]:
+    """The paper's map size (42 images, 7735 features, 13 s): keyframes 1.2 m apart, real SQLite.
+
+    ``seconds`` excludes SIFT; ``sift_seconds`` is 42 x OpenCV SIFT on a 320x240 frame.
+    """
+    world = CorridorWorld(seed=settings.seed + 42, pool=pool)
+    rng = np.random.default_rng(settings.seed)
+    views = [world.view(1.2 * k, CAM_MAP, rng).features for k in range(42)]
+    frame = cv2.resize(procedural_texture(settings.seed), (320, 240), interpolation=cv2.INTER_AREA)
+    extractor = FeatureExtractor()
+    t = time.perf_counter()
+    for _ in range(42):
+        extractor.extract(frame)
+    sift = time.perf_counter() - t
+    with tempfile.TemporaryDirectory(prefix="onboard-bench-") as tmp:
+        t = time.perf_counter()
+        with Mapper(MapStore.create(Path(tmp) / "b42.map", robot="bench", camera=CAM_MAP, settings={}),
+                    CAM_MAP, VisionConfig(), "bench") as m:
+            for k, v in enumerate(views):
+                m.insert(v, f"image {k}")
+            row = {"images": m.n_vertices, "features": m.n_features, "edges": m.n_edges,
+                   "seconds": round(time.perf_counter() - t, 3), "sift_seconds": round(sift, 3)}
+    progress(f"42-image map: {row}")
+    return row
 
 
 def _grow(rule: str, world: CorridorWorld, settings: BenchSettings, path: Path, out: dict[str, Any],
