@@ -164,3 +164,32 @@ def test_refined_geometry_points_at_the_vertex_camera(make_mapper: MapperFactory
         assert tv is not None and tv.status == "ok" and tv.baseline_in_a is not None
         assert np.sign(dz) * tv.baseline_in_a[2] > 0.98  # straight ahead, or straight behind
         assert res.inlier_mask.sum() == res.inliers == tv.inliers
+
+
+def _entries_per_landmark(rule: str, make_mapper: MapperFactory, world: CorridorWorld) -> tuple[float, float]:
+    """Grow a DB along the corridor (each landmark in ~10 keyframes); DB entries per landmark and
+    the share of a new frame's features that match."""
+    m = make_mapper(f"{rule}.map", map={"db_rule": rule, "index": "exact"})
+    rng = np.random.default_rng(0)
+    entries = []
+    for k in range(24):
+        view = world.view(0.6 * k, CAM, rng)
+        before = m.n_features
+        res = m.insert(view.features, f"z={0.6 * k:g}")
+        assert res.vertex is not None
+        vf = m.features_of(res.vertex)
+        row = {tuple(xy): i for i, xy in enumerate(view.features.xy.astype(np.float64).tolist())}
+        entries += [int(view.landmark[row[tuple(p)]]) for p in vf.pixel[vf.feature >= before].tolist()]
+    lm = np.array(entries)
+    lm = lm[lm >= 0]
+    q = m.localize(world.view(7.5, CAM, rng).features)
+    return len(lm) / len(np.unique(lm)), q.matched / q.n_features
+
+
+def test_place_rule_keeps_one_entry_per_landmark_where_the_paper_rule_duplicates(
+        make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    paper_dup, paper_pass = _entries_per_landmark("paper", make_mapper, world)
+    place_dup, place_pass = _entries_per_landmark("place", make_mapper, world)
+    # measured: paper 1.40 entries per landmark, 79 % of a new frame's features pass; place 1.12, 87 %
+    assert paper_dup > 1.3 and place_dup < 1.2
+    assert place_pass > paper_pass + 0.04
