@@ -67,7 +67,7 @@ def run(frames: int = 200, views: int = 30, seed: int = 0, camera: CameraModel |
                    "distortion": list(camera.distortion), "height_m": mount.height_m, "tilt_deg": mount.tilt_deg},
         "threads": 1, "texture_build_s": round(build_s, 3),
         "frames": frames,
-        "fps": round(1000.0 / plain["p50"], 1), "ms": plain,
+        "fps": round(1000.0 / plain["p50"], 1), "fps_cpu": round(1000.0 / plain["cpu_p50"], 1), "ms": plain,
         "webcam": {"noise": WEBCAM_NOISE, "blur": WEBCAM_BLUR},
         "fps_webcam": round(1000.0 / effects["p50"], 1), "ms_webcam": effects,
         "sift_features_per_frame": _stats(counts.astype(np.float64)) | {"min": int(counts.min())},
@@ -137,14 +137,17 @@ def _route_poses(world: World, mount: MountConfig, n: int) -> list[CameraPose]:
 
 
 def _timings(fn: Any, poses: list[CameraPose]) -> dict[str, float]:
+    """Wall-clock p50/p95 per frame, and the thread's CPU time p50 (robust when the machine is busy)."""
     fn(poses[0])  # warm the per-camera caches
-    ms = []
+    wall, cpu = [], []
     for p in poses:
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         fn(p)
-        ms.append((time.perf_counter() - t) * 1000.0)
-    a = np.array(ms)
-    return {"p50": round(float(np.median(a)), 3), "p95": round(float(np.percentile(a, 95)), 3)}
+        wall.append((time.perf_counter() - t) * 1000.0)
+        cpu.append((time.thread_time() - c) * 1000.0)
+    a = np.array(wall)
+    return {"p50": round(float(np.median(a)), 3), "p95": round(float(np.percentile(a, 95)), 3),
+            "cpu_p50": round(float(np.median(cpu)), 3)}
 
 
 def _stats(a: NDArray[np.float64]) -> dict[str, float]:
