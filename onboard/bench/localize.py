@@ -47,6 +47,8 @@ Progress = Callable[[str], None]
 CAM_MAP = CameraModel(300.0, 300.0, 160.0, 120.0)
 CAM_OTHER = CameraModel(260.0, 262.0, 158.0, 124.0, tilt_rad=math.radians(10.0), height_m=0.45)
 FLANN_KDTREE = 1
+#: query frames timed with exact search at a checkpoint (it takes seconds per frame at 1M)
+EXACT_QUERIES = 10
 
 
 @dataclass(frozen=True)
@@ -221,14 +223,15 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
     ins_ms = 1e3 * float(np.mean(r.insert_s[-50:]))
     indexes: list[tuple[str, SearchIndex]] = [(db.index.kind, db.index)]
     if r.exact is not None and r.exact is not db.index and db.index.kind != "exact":
-        indexes.append(("exact", r.exact))
+        indexes.insert(0, ("exact", r.exact))  # the map's own index last: the rule row reports it
     recall = _recall(r, queries)
     hnsw_index = db.index
     for kind, index in indexes:
         db.index = index
         try:
             lat, search, passed, verified, accepted = [], [], [], 0, 0
-            for q, zq in queries:
+            timed = queries if kind != "exact" else queries[:EXACT_QUERIES]
+            for q, zq in timed:
                 t = time.perf_counter()
                 res = mapper.localize(q)
                 lat.append(time.perf_counter() - t)
@@ -244,14 +247,14 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
         mem = db.nbytes - hnsw_index.nbytes + index.nbytes
         row = {"features": n, "index": kind, "p50_ms": _ms(np.percentile(lat, 50)),
                "p95_ms": _ms(np.percentile(lat, 95)), "recall": 1.0 if kind == "exact" else recall,
-               "bytes_per_feature": round(mem / n, 1), "verified_share": round(verified / len(queries), 3),
+               "bytes_per_feature": round(mem / n, 1), "verified_share": round(verified / len(timed), 3),
                "match_p50_ms": _ms(np.percentile(search, 50)), "precision": round(verified / max(1, accepted), 3),
                "insert_ms_per_keyframe": round(ins_ms, 2), "vertices": mapper.n_vertices}
         if r.rule == "place":
             out["scaling"].append(row)
         progress(f"scaling {r.rule}: {row}")
     passed_share = float(np.mean(passed))
-    rule_row = {**base, "passing_share": round(passed_share, 3), "verified_share": round(verified / len(queries), 3),
+    rule_row = {**base, "passing_share": round(passed_share, 3), "verified_share": round(verified / len(timed), 3),
                 "features_per_keyframe": round(n / mapper.n_vertices, 1), "insert_ms_per_keyframe": round(ins_ms, 2)}
     out["rules"].append(rule_row)
     progress(f"rules: {rule_row}")
@@ -282,16 +285,12 @@ def fig5_point(r: _Run, world: CorridorWorld, settings: BenchSettings, progress:
     v = mapper.n_vertices
     rng = np.random.default_rng((settings.seed, 3, v))
     queries = _queries(r, world, settings.fig5_queries, rng, both_cameras=False)
-    t = time.perf_counter()
-    for q, _ in queries:
-        ev = mapper.localizer.evidence(q, v)
-        _ = int(ev.order[0]) if len(ev.order) else None
-    majority = time.perf_counter() - t
     images = [mapper.features_of(i).descriptors.astype(np.float32) for i in range(v)]
     nb = max(2, min(20, settings.baseline_budget // v))
     ratio2 = mapper.vision.ratio**2
     tree = {"algorithm": FLANN_KDTREE, "trees": 4}
     check = {"checks": 32}
+    trees = [cv2.flann_Index(im, tree) for im in images]  # "computed in advance" (not timed)
 
     def best_image(desc: np.ndarray, trees: list[Any]) -> int:
         scores = []
@@ -300,15 +299,23 @@ def fig5_point(r: _Run, world: CorridorWorld, settings: BenchSettings, progress:
             scores.append(int(np.count_nonzero(d2[:, 0] < ratio2 * d2[:, 1])))
         return int(np.argmax(scores))
 
-    t = time.perf_counter()
-    for q, _ in queries[:nb]:
-        best_image(q.features.descriptors.astype(np.float32), [cv2.flann_Index(im, tree) for im in images])
-    rebuild = (time.perf_counter() - t) / nb * len(queries)
-    trees = [cv2.flann_Index(im, tree) for im in images]
-    t = time.perf_counter()
-    for q, _ in queries[:nb]:
-        best_image(q.features.descriptors.astype(np.float32), trees)
-    pre = (time.perf_counter() - t) / nb * len(queries)
+    # interleaved, so that a changing machine load hits the three methods alike
+    majority = rebuild = pre = 0.0
+    for i, (q, _) in enumerate(queries):
+        t = time.perf_counter()
+        ev = mapper.localizer.evidence(q, v)
+        _ = int(ev.order[0]) if len(ev.order) else None
+        majority += time.perf_counter() - t
+        if i < nb:
+            desc = q.features.descriptors.astype(np.float32)
+            t = time.perf_counter()
+            best_image(desc, [cv2.flann_Index(im, tree) for im in images])
+            rebuild += time.perf_counter() - t
+            t = time.perf_counter()
+            best_image(desc, trees)
+            pre += time.perf_counter() - t
+    rebuild *= len(queries) / nb
+    pre *= len(queries) / nb
     row = {"vertices": v, "features": mapper.n_features, "majority_ms": _ms(majority),
            "image_rebuild_ms": _ms(rebuild), "image_precomputed_ms": _ms(pre)}
     progress(f"fig5: {row} (baselines timed on {nb} queries, scaled to {len(queries)}); "
