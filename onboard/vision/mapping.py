@@ -234,8 +234,9 @@ class Mapper:
         for a, b, _ in edges:
             self.vertex(a)
             self.vertex(b)
-        self.store.write_edges(edges)
-        for a, b, w in edges:
+        stronger = [(a, b, w) for a, b, w in edges if w > (self.graph.weight(a, b) or 0)]
+        self.store.write_edges(stronger)  # the file keeps the strongest, like the graph
+        for a, b, w in stronger:
             self._add_edge(a, b, w)
 
     def _insert(self, q: Query, source: str, ev: Evidence | None, frame: Frame, status: str,
