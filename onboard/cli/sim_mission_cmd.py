@@ -21,6 +21,8 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     c = ssub.add_parser("campaign", help="N random missions: success rate, final errors, failures by reason")
     c.add_argument("--missions", type=int, default=50)
     c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    c.add_argument("--route-m", type=float, help="map only the first metres of the corridor loop")
     c.add_argument("--json", action="store_true", help="print one JSON document")
     c.set_defaults(handler=_campaign)
 
@@ -65,7 +67,9 @@ def _mission(args: argparse.Namespace) -> int:
 def _campaign(args: argparse.Namespace) -> int:
     if args.missions < 1:
         raise UserInputError(f"--missions {args.missions}: must be at least 1")
-    result = run_campaign(args.missions, args.seed, progress=progress)
+    if args.jobs < 1:
+        raise UserInputError(f"--jobs {args.jobs}: must be at least 1")
+    result = run_campaign(args.missions, args.seed, jobs=args.jobs, route_length_m=args.route_m, progress=progress)
     doc = result.summary()
     if args.json:
         emit_json(doc)

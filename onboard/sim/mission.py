@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import multiprocessing
 import re
+import shutil
 import tempfile
 import time
 from collections.abc import Callable
@@ -31,6 +33,7 @@ from onboard.sim.pose import CameraPose
 from onboard.sim.render import render
 from onboard.sim.rig import RouteTeleop, SimRig
 from onboard.sim.world import World, default_world
+from onboard.vision.camera import CameraModel
 from onboard.vision.mapping import Mapper
 
 CONFIG_DIR = Path(__file__).resolve().parent / "configs"
@@ -44,6 +47,8 @@ MAPPING_HZ = 5.0
 #: simulated time limits
 MAPPING_MAX_S = 400.0
 NAVIGATION_MAX_S = 300.0
+#: spacing of World.loop_route's points (m)
+ROUTE_SPACING_M = 0.5
 
 
 def robot_config(kind: str) -> Config:
@@ -108,16 +113,16 @@ def _route_start(route: list[tuple[float, float]]) -> Pose2D:
     return Pose2D(x0, y0, math.atan2(y1 - y0, x1 - x0))
 
 
-def build_map(world: World, cfg: Config, map_path: Path, *, seed: int, runlog: Path | None = None,
+def build_map(world: World, cfg: Config, map_path: Path, route: list[tuple[float, float]], *, seed: int,
+              runlog: Path | None = None,
               progress: Callable[[str], None] | None = None) -> tuple[SimRig, dict[int, CameraPose], float]:
-    """Drive the mapper round the corridor loop through the real mapping loop.
+    """Drive the mapper along ``route`` through the real mapping loop.
 
     Returns the rig (closed), the true camera pose of every keyframe vertex, and the simulated
     seconds it took.
     """
     cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, loop_hz=MAPPING_HZ))
     clock = SimClock()
-    route = world.loop_route()
     rig = SimRig("mapper", cfg, world, clock, _route_start(route), seed=seed)
     poses: dict[int, CameraPose] = {}
     try:
@@ -164,78 +169,106 @@ def navigator_start(world: World, rng: np.random.Generator, route: list[tuple[fl
     raise RuntimeError("no free start pose near the route")
 
 
-def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Path | None = None,
-                progress: Callable[[str], None] | None = None) -> MissionResult:
-    """One heterogeneous mission; ``out_dir`` keeps the map file and run logs."""
-    mapper_cfg, nav_cfg = robot_config(mapper_kind), robot_config(navigator_kind)
-    result = MissionResult(seed, mapper_kind, navigator_kind)
-    rng = np.random.default_rng(seed)
-    world = default_world(0)
-    result.world = world
+@dataclass
+class BuiltMap:
+    """A map the mapper robot built, with the ground truth the missions score against."""
+
+    kind: str
+    path: Path
+    route: list[tuple[float, float]]
+    keyframe_poses: dict[int, CameraPose]
+    camera: CameraModel
+    trajectory: list[tuple[float, Pose2D]]
+    sim_seconds: float
+    wall_seconds: float
+
+
+def map_world(world: World, kind: str, path: Path, *, seed: int, route_length_m: float | None = None,
+              runlog: Path | None = None, progress: Callable[[str], None] | None = None) -> BuiltMap:
+    """The ``kind`` robot maps the corridor loop (or its first ``route_length_m`` metres)."""
+    t0 = time.perf_counter()
+    route = world.loop_route(ROUTE_SPACING_M)
+    if route_length_m is not None:
+        route = route[:max(2, int(route_length_m / ROUTE_SPACING_M) + 1)]
+    if path.exists():
+        path.unlink()
+    if progress:
+        progress(f"{kind} maps {len(route) * ROUTE_SPACING_M:.0f} m of the corridor loop")
+    rig, poses, seconds = build_map(world, robot_config(kind), path, route, seed=seed, runlog=runlog)
+    return BuiltMap(kind, path, route, poses, rig.camera_model, rig.trajectory, seconds, time.perf_counter() - t0)
+
+
+def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: int, *, work: Path,
+                     keep_logs: bool = False, progress: Callable[[str], None] | None = None) -> MissionResult:
+    """The navigator is shown one of the mapper's keyframe images and drives there.
+
+    The map file is copied first: the goal may be inserted (paper IV-C), and missions on the same
+    built map stay independent.
+    """
+    nav_cfg = robot_config(navigator_kind)
+    result = MissionResult(seed, built.kind, navigator_kind, world=world, mapper_trajectory=built.trajectory)
+    result.keyframes = {v: (float(p.position[0]), float(p.position[1])) for v, p in built.keyframe_poses.items()}
+    result.mapping_wall_seconds = built.wall_seconds
     t_wall = time.perf_counter()
+    if not built.keyframe_poses:
+        result.reason = "mapping produced no keyframes"
+        return result
+    rng = np.random.default_rng(seed)
+    goal_vertex = int(rng.choice(sorted(built.keyframe_poses)))
+    goal_pose = built.keyframe_poses[goal_vertex]
+    result.goal_vertex, result.goal_pose = goal_vertex, goal_pose
+    result.goal_image = render(world, built.camera, goal_pose)
+    start = navigator_start(world, rng, built.route, nav_cfg.sim.robot_radius_m)
+    if progress:
+        progress(f"{navigator_kind} navigates from ({start.x:.1f}, {start.y:.1f}) to the view of vertex {goal_vertex}")
+    map_path = work / "map.sqlite"
+    if map_path.resolve() != built.path.resolve():
+        shutil.copyfile(built.path, map_path)
+    clock = SimClock()
+    rig = SimRig("navigator", nav_cfg, world, clock, start, seed=seed + 1)
+    try:
+        with Mapper.open(map_path, rig.cfg) as mapper:
+            goal = goal_query(result.goal_image, built.camera, nav_cfg)
+            settings = LoopSettings(clock, simulated=True, max_seconds=NAVIGATION_MAX_S,
+                                    runlog_path=work / "navigation.jsonl" if keep_logs else None, on_status=progress)
+            try:
+                run = run_navigation(rig.robot, mapper, goal, settings, goal_label=f"vertex {goal_vertex}")
+                nav = run.navigation or NavigationOutcome(reason="no outcome")
+                result.navigation_runlog = run.runlog
+            except PlanningError as err:
+                nav = NavigationOutcome(reason=f"unreachable: {err}")
+            result.vertices, result.features, result.edges = mapper.n_vertices, mapper.n_features, mapper.n_edges
+        final_pose = rig.camera_pose()
+        result.final_image = rig.robot.camera.latest().image
+    finally:
+        rig.close()
+    result.navigator_trajectory = rig.trajectory
+    result.sim_seconds = built.sim_seconds + clock.now()
+    result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
+    result.waypoints, result.replans, result.sweeps, result.path = nav.waypoints, nav.replans, nav.sweeps, nav.path
+    close_enough = (result.final_position_error_m <= SUCCESS_POSITION_M
+                    and result.final_heading_error_deg <= SUCCESS_HEADING_DEG)
+    result.success = nav.success and close_enough
+    result.reason = nav.reason if not nav.success or close_enough else (
+        f"stopped off the goal ({result.final_position_error_m:.2f} m, {result.final_heading_error_deg:.1f} deg)")
+    result.map_path = map_path if keep_logs else None
+    result.wall_seconds = built.wall_seconds + time.perf_counter() - t_wall
+    return result
+
+
+def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Path | None = None,
+                route_length_m: float | None = None,
+                progress: Callable[[str], None] | None = None) -> MissionResult:
+    """One heterogeneous mission: map, then navigate; ``out_dir`` keeps the map, run logs, images."""
+    robot_config(mapper_kind), robot_config(navigator_kind)  # bad names fail before any work
+    world = default_world(0)
     with tempfile.TemporaryDirectory(prefix="onboard-mission-") as tmp:
         work = out_dir if out_dir is not None else Path(tmp)
         work.mkdir(parents=True, exist_ok=True)
-        map_path = work / "map.sqlite"
-        if map_path.exists():
-            map_path.unlink()
-        if progress:
-            progress(f"mission {seed}: {mapper_kind} maps the corridor loop")
-        map_rig, poses, map_seconds = build_map(world, mapper_cfg, map_path, seed=seed,
-                                                runlog=work / "mapping.jsonl" if out_dir else None)
-        result.mapper_trajectory = map_rig.trajectory
-        result.keyframes = {v: (float(p.position[0]), float(p.position[1])) for v, p in poses.items()}
-        result.mapping_wall_seconds = time.perf_counter() - t_wall
-        if not poses:
-            result.reason = "mapping produced no keyframes"
-            return result
-        goal_vertex = int(rng.choice(sorted(poses)))
-        goal_pose = poses[goal_vertex]
-        result.goal_vertex, result.goal_pose = goal_vertex, goal_pose
-        goal_image = render(world, map_rig.camera_model, goal_pose)
-        result.goal_image = goal_image
-        route = world.loop_route()
-        start = navigator_start(world, rng, route, nav_cfg.sim.robot_radius_m)
-        if progress:
-            progress(f"mission {seed}: {navigator_kind} navigates from ({start.x:.1f}, {start.y:.1f}) "
-                     f"to the view of vertex {goal_vertex}")
-        clock = SimClock()
-        rig = SimRig("navigator", nav_cfg, world, clock, start, seed=seed + 1)
-        try:
-            mapper = Mapper.open(map_path, rig.cfg)
-            try:
-                goal = goal_query(goal_image, map_rig.camera_model, nav_cfg)
-                settings = LoopSettings(clock, simulated=True, max_seconds=NAVIGATION_MAX_S,
-                                        runlog_path=work / "navigation.jsonl" if out_dir else None,
-                                        on_status=progress)
-                try:
-                    run = run_navigation(rig.robot, mapper, goal, settings, goal_label=f"vertex {goal_vertex}")
-                    nav = run.navigation or NavigationOutcome(reason="no outcome")
-                    result.navigation_runlog = run.runlog
-                except PlanningError as err:
-                    nav = NavigationOutcome(reason=f"unreachable: {err}")
-                result.vertices, result.features = mapper.n_vertices, mapper.n_features
-                result.edges = mapper.n_edges
-            finally:
-                mapper.close()
-            final_pose = rig.camera_pose()
-            result.final_image = rig.robot.camera.latest().image if not rig.robot.camera.closed else None
-        finally:
-            rig.close()
-        result.navigator_trajectory = rig.trajectory
-        result.sim_seconds = map_seconds + clock.now()
-        result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
-        result.waypoints, result.replans, result.sweeps, result.path = (nav.waypoints, nav.replans, nav.sweeps,
-                                                                         nav.path)
-        close_enough = (result.final_position_error_m <= SUCCESS_POSITION_M
-                        and result.final_heading_error_deg <= SUCCESS_HEADING_DEG)
-        result.success = nav.success and close_enough
-        result.reason = nav.reason if not nav.success or close_enough else (
-            f"stopped off the goal ({result.final_position_error_m:.2f} m, "
-            f"{result.final_heading_error_deg:.1f} deg)")
-        result.map_path = map_path if out_dir else None
-    result.wall_seconds = time.perf_counter() - t_wall
-    return result
+        built = map_world(world, mapper_kind, work / "map.sqlite", seed=seed, route_length_m=route_length_m,
+                          runlog=work / "mapping.jsonl" if out_dir else None, progress=progress)
+        return navigate_mission(world, built, navigator_kind, seed, work=work, keep_logs=out_dir is not None,
+                                progress=progress)
 
 
 @dataclass
@@ -270,18 +303,39 @@ def _stats(a: np.ndarray) -> dict[str, float | None]:
     return {"median": round(float(np.median(a)), 4), "p95": round(float(np.percentile(a, 95)), 4)}
 
 
-def run_campaign(n: int, seed: int, progress: Callable[[str], None] | None = None) -> CampaignResult:
-    """``n`` random missions (random mapper, start and goal), seeded."""
+def _campaign_mission(task: tuple[BuiltMap, str, int]) -> MissionResult:
+    built, navigator_kind, seed = task
+    with tempfile.TemporaryDirectory(prefix="onboard-campaign-") as tmp:
+        result = navigate_mission(default_world(0), built, navigator_kind, seed, work=Path(tmp))
+    # pictures are not kept for campaigns: drop what does not travel between processes cheaply
+    return dataclasses.replace(result, world=None, goal_image=None, final_image=None, mapper_trajectory=[],
+                               navigator_trajectory=[])
+
+
+def run_campaign(n: int, seed: int, *, jobs: int = 1, route_length_m: float | None = None,
+                 progress: Callable[[str], None] | None = None) -> CampaignResult:
+    """``n`` random missions (random mapper, start and goal), seeded.
+
+    Each robot maps the world once (the same real mapping loop as a mission); every mission then
+    navigates on a fresh copy of the map its mapper built, with ``jobs`` worker processes.
+    """
     rng = np.random.default_rng(seed)
-    missions = []
-    for k in range(n):
+    plan = []
+    for _ in range(n):
         mapper_kind = str(rng.choice(ROBOTS))
-        navigator_kind = "p3at" if mapper_kind == "create" else "create"
-        mission_seed = int(rng.integers(0, 2**31 - 1))
-        m = run_mission(mapper_kind, navigator_kind, mission_seed)
-        missions.append(m)
-        if progress:
-            progress(f"[{k + 1}/{n}] {mapper_kind}->{navigator_kind} seed {mission_seed}: "
-                     f"{'ok' if m.success else 'FAILED (' + m.reason + ')'} "
-                     f"{m.final_position_error_m:.3f} m {m.final_heading_error_deg:.2f} deg")
+        plan.append((mapper_kind, "p3at" if mapper_kind == "create" else "create", int(rng.integers(0, 2**31 - 1))))
+    world = default_world(0)
+    with tempfile.TemporaryDirectory(prefix="onboard-campaign-maps-") as tmp:
+        maps = {kind: map_world(world, kind, Path(tmp) / f"{kind}.sqlite", seed=seed, route_length_m=route_length_m,
+                                progress=progress)
+                for kind in sorted({m for m, _, _ in plan})}
+        tasks = [(maps[m], nav, s) for m, nav, s in plan]
+        missions: list[MissionResult] = []
+        with multiprocessing.get_context("fork").Pool(max(1, jobs)) as pool:
+            for k, m in enumerate(pool.imap(_campaign_mission, tasks)):
+                missions.append(m)
+                if progress:
+                    progress(f"[{k + 1}/{n}] {m.mapper}->{m.navigator} seed {m.seed}: "
+                             f"{'ok' if m.success else 'FAILED (' + m.reason + ')'} "
+                             f"{m.final_position_error_m:.3f} m {m.final_heading_error_deg:.2f} deg")
     return CampaignResult(missions)
