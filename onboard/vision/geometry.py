@@ -225,10 +225,13 @@ def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: Ra
     """Mark ``no_baseline`` when a pure rotation explains the matches as well as E does.
 
     Without translation E = [t]x R is undefined (any t fits), and so are the epipoles. The test
-    fits a rotation to the E inliers (or to all matches when E failed), refits on the points it
+    fits a rotation to E's epipolar inliers (or to all matches when E failed), refits on the points it
     explains, and reports the median residual as ``parallax_px``.
     """
-    use = tv.inlier_mask if tv.inliers >= 5 else np.ones(len(xa), bool)
+    if tv.matrix is not None:  # E's epipolar inliers before cheirality, which a pure rotation defeats
+        use = symmetric_epipolar_distance(tv.matrix, xa, xb, focal, focal) <= 2.0 * params.threshold_px**2
+    else:
+        use = np.ones(len(xa), bool)
     if use.sum() < 3:
         return tv
     R = fit_rotation(xa[use], xb[use])
