@@ -1,0 +1,25 @@
+"""A short heterogeneous mission end to end (issue 6 and 7): the Create maps 8 m of corridor through
+the real mapping loop; the P3-AT (camera 0.25 m higher, tilted 10 degrees, other intrinsics and
+lens distortion) is shown one of the Create's keyframe images and drives there through the real
+navigation loop, drivers talking the real wire protocols to the simulators."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from onboard.runlog import read_runlog
+from onboard.sim.mission import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M, run_mission
+
+
+def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
+    result = run_mission("create", "p3at", 3, out_dir=tmp_path, route_length_m=8.0)
+    assert result.vertices >= 8 and result.edges >= result.vertices - 1
+    assert result.success, result.reason
+    assert result.final_position_error_m <= SUCCESS_POSITION_M
+    assert result.final_heading_error_deg <= SUCCESS_HEADING_DEG
+    assert result.waypoints == len(result.path)  # every waypoint of the plan was reached in turn
+    log = read_runlog(tmp_path / "navigation.jsonl")
+    assert log.ticks[0].record.event == "localized"  # global localization from the first frame
+    stages = {t.record.stage for t in log.ticks}
+    assert {"1", "2", "3", "4"} <= stages  # the four stages ran (stage 4 at the goal)
+    assert log.end is not None and log.end.reason == "reached the goal view"
