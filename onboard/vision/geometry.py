@@ -78,7 +78,7 @@ class TwoView:
     matrix: FloatArray | None = None  # E or F, x_b^T M x_a = 0
     e_a: FloatArray | None = None  # unit homogeneous epipole in a: M e_a = 0
     e_b: FloatArray | None = None  # unit homogeneous epipole in b: e_b^T M = 0
-    R: FloatArray | None = None  # calibrated only: x_b = R x_a + t (camera frames)
+    R: FloatArray | None = None  # calibrated only: x_b = R x_a + t (camera frames); no_baseline: the rotation
     t: FloatArray | None = None  # unit translation
     parallax_px: float = float("nan")  # median residual of the inliers under the best pure rotation, px
 
@@ -243,10 +243,11 @@ def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: Ra
     res = rotation_residuals_px(R, xa, xb, focal)
     explained = int((res <= 2.0 * params.threshold_px).sum())
     parallax = float(np.median(res[use]))
-    status = tv.status
     if explained >= max(params.min_inliers, int(0.9 * tv.inliers)) and tv.status != "too_few_matches":
-        status = "no_baseline"
-    return replace(tv, status=status, parallax_px=parallax)
+        # E's R and cheirality inliers mean nothing without a baseline: report the rotation and its inliers
+        return replace(tv, status="no_baseline", parallax_px=parallax, R=R, inliers=explained,
+                       inlier_mask=res <= 2.0 * params.threshold_px)
+    return replace(tv, parallax_px=parallax)
 
 
 def estimate_fundamental(pa: NDArray[np.floating], pb: NDArray[np.floating], params: RansacParams) -> TwoView:
