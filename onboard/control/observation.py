@@ -33,8 +33,13 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
   camera by ``lam`` along the robot heading ``m = (sin phi, 0, cos phi)`` (camera frame) moves a
   point of depth Z by ``du = lam g / Z`` with ``g = u m_z - f m_x`` (its horizontal offset from
   the focus of expansion). So ``u_a - u_d = -lam g / Z`` and, depths being positive, *every*
-  inlier votes the same sign. ``Err_pix = sum((u_a - u_d) g) / sum(|g|)``: negative when the
-  goal is ahead, positive when it is behind, zero at the goal, noise averaged over the inliers.
+  inlier votes the same sign. ``Err_pix = sum((u_a - u_d) g) / sum(|g|)`` over E's epipolar
+  inliers: negative when the goal is ahead, positive when it is behind, zero at the goal, noise
+  averaged over the inliers. A yaw left over from stage 2 would pose as a translation (for a
+  sideways motion, 1 degree is ~5 px), so ``err_pix`` removes TwoView.R's yaw, to first order
+  (``err_pix0`` and ``err_pix_per_yaw`` let the servo remove a better, averaged one instead:
+  without a baseline R is the rotation that best explains the views, and near the goal that
+  rotation absorbs a sideways translation).
   This is what tells front from back in stage 3: the epipole cannot (it is the same point for a
   goal ahead or behind) and the calibrated baseline direction becomes noise near the goal,
   whereas the disparity vote stays decisive until the disparities themselves vanish.
@@ -43,19 +48,23 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
 
+from onboard.config import Config
 from onboard.vision.camera import CameraModel
-from onboard.vision.geometry import RansacParams, TwoView, estimate_essential
+from onboard.vision.geometry import RansacParams, TwoView, estimate_essential, symmetric_epipolar_distance
 
 #: TwoView statuses the servo can act on; anything else is a lost view for that tick
 USABLE_STATUS = ("ok", "no_baseline")
 #: horizontal share of the unit baseline below which its ground direction is undefined: the
 #: cameras are (nearly) one above the other, i.e. at the goal position up to a height difference
 MIN_HORIZONTAL_BASELINE = 0.1
+
+#: fewest matches the feature errors are averaged over
+MIN_FEATURES = 5
 
 NAN = float("nan")
 
@@ -75,7 +84,10 @@ class ServoObservation:
     bearing: float = NAN  # desired camera seen from the robot heading, rad, + = left
     yaw_error: float = NAN  # yaw_actual - yaw_desired from the epipoles, rad
     horizontal_baseline: float = NAN  # |ground component| of the unit baseline
-    err_pix: float = NAN  # stage 3 Err_pix, signed (negative = goal ahead), px
+    err_pix: float = NAN  # stage 3 Err_pix, signed (negative = goal ahead), yaw_R removed, px
+    err_pix0: float = NAN  # the same without removing any yaw, px
+    err_pix_per_yaw: float = NAN  # d err_pix0 / d(actual yaw), px/rad: Err_pix = err_pix0 - yaw * this
+    yaw_R: float = NAN  # yaw_actual - yaw_desired of TwoView.R (E's; the fitted rotation if no_baseline)
     err_pix_max: float = NAN  # the paper's max |u_a - u_d| over the inliers, px
     err_rot: float = NAN  # yaw error from the feature azimuths, px (f tan)
 
@@ -92,6 +104,12 @@ class ServoObservation:
     def e_diff(self) -> float:
         """Stage 2's error e_au - e_du in its angular form f tan(yaw_error) (px)."""
         return self.fx * math.tan(self.yaw_error)
+
+
+def servo_params(cfg: Config) -> RansacParams:
+    """The geometry settings of the servo's observations: the vision section's, with the servo
+    working down to ``control.min_matches`` inliers (a map link needs ``vision.min_inliers``)."""
+    return replace(RansacParams.from_config(cfg.vision), min_inliers=cfg.control.min_matches)
 
 
 def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraModel, phi: float, t: float,
@@ -117,24 +135,58 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
     base = dict(t=t, phi=phi, fx=f, matches=two_view.matches, inliers=two_view.inliers, status=two_view.status)
     if two_view.status not in USABLE_STATUS:
         return ServoObservation(**base)  # type: ignore[arg-type]
-    mask = two_view.inlier_mask
+    mask = _feature_set(two_view, xa, xb, params, f, focal_b or f)
+    if mask.sum() < MIN_FEATURES:
+        return ServoObservation(**{**base, "status": "too_few_inliers"})  # type: ignore[arg-type]
     ua = camera.level_pixels(xa[mask])[:, 0]
     ud = camera.level_pixels(xb[mask])[:, 0]
-    base.update(_feature_errors(ua, ud, f, phi))
-    c, tb = two_view.baseline_in_a, two_view.t
+    R, c, tb = two_view.R, two_view.baseline_in_a, two_view.t
+    base.update(_feature_errors(ua, ud, f, phi, math.atan2(-R[0, 2], R[2, 2]) if R is not None else NAN))
     if two_view.status == "ok" and c is not None and tb is not None:
         base.update(_epipole_errors(c, tb, f, phi))
     return ServoObservation(**base)  # type: ignore[arg-type]
 
 
-def _feature_errors(ua: NDArray[np.float64], ud: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:
-    """err_pix (signed, FOE-weighted), err_pix_max (paper) and err_rot from inlier level pixels."""
-    du = ua - ud
+def _feature_set(tv: TwoView, xa: NDArray[np.float64], xb: NDArray[np.float64], params: RansacParams,
+                 focal_a: float, focal_b: float) -> NDArray[np.bool_]:
+    """Matches the feature errors use: E's epipolar inliers, or the rotation's without a baseline.
+
+    With a baseline not ``TwoView.inlier_mask``: that one also drops points failing the cheirality
+    test, and near the goal (a short, noisy baseline) which points pass depends on the sign of the
+    estimated t, which would bias Err_pix's vote towards it.
+    """
+    finite = np.asarray(np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1), dtype=bool)
+    if tv.status != "ok" or tv.matrix is None:
+        return finite & tv.inlier_mask
+    za, zb = np.where(finite[:, None], xa, 0.0), np.where(finite[:, None], xb, 0.0)
+    return finite & (symmetric_epipolar_distance(tv.matrix, za, zb, focal_a, focal_b) <= 2.0 * params.threshold_px**2)
+
+
+def _feature_errors(ua: NDArray[np.float64], ud: NDArray[np.float64], f: float, phi: float,
+                    yaw: float) -> dict[str, float]:
+    """err_pix0, its yaw slope, err_pix, err_pix_max (the paper's) and err_rot from matched level pixels.
+
+    Err_pix of the views as they are (``err_pix0``) and its first-order change per radian of the
+    actual camera's yaw (``err_pix_per_yaw``: a yaw shifts u by ``f (1 + x^2)`` per radian), so a
+    yaw the caller knows better can be removed: ``Err_pix = err_pix0 - yaw * err_pix_per_yaw``;
+    ``err_pix`` removes ``yaw`` (TwoView.R's; NaN = none).
+    """
+    az_a, az_d = np.arctan(ua / f), np.arctan(ud / f)
+    err0, slope = _flow_vote(ua, ud, f, phi)
+    out = {"err_rot": f * math.tan(float(np.median(az_a - az_d))), "err_pix_max": float(np.abs(ua - ud).max()),
+           "err_pix0": err0, "err_pix_per_yaw": slope, "err_pix": err0, "yaw_R": yaw}
+    if math.isfinite(yaw):  # exactly: the actual view turned to the desired yaw, the heading with it
+        out["err_pix"] = _flow_vote(f * np.tan(az_a - yaw), ud, f, phi - yaw)[0]
+    return out
+
+
+def _flow_vote(ua: NDArray[np.float64], ud: NDArray[np.float64], f: float, phi: float) -> tuple[float, float]:
+    """``sum((u_a - u_d) g) / sum(|g|)`` and its derivative per radian of actual yaw."""
     g = ua * math.cos(phi) - f * math.sin(phi)  # horizontal offset from the focus of expansion
     wsum = float(np.abs(g).sum())
-    err_pix = float((du * g).sum() / wsum) if wsum > 0.0 else 0.0
-    d_az = float(np.median(np.arctan(ua / f) - np.arctan(ud / f)))
-    return {"err_pix": err_pix, "err_pix_max": float(np.abs(du).max()), "err_rot": f * math.tan(d_az)}
+    if wsum <= 0.0:
+        return 0.0, 0.0
+    return float(((ua - ud) * g).sum() / wsum), float((f * (1.0 + (ua / f) ** 2) * g).sum() / wsum)
 
 
 def _epipole_errors(c: NDArray[np.float64], tb: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:

@@ -3,46 +3,62 @@
 ``FourStageServo(control, robot).step(obs, state) -> (Command, state)`` is called every tick
 with a :class:`~onboard.control.observation.ServoObservation` (the actual frame against the
 desired map vertex) and the previous :class:`ServoState`. It reads no clock and no driver: time
-comes from ``obs.t``. The stages, with the paper's laws and our error signals (defined in
-observation.py):
+comes from ``obs.t``. The stages, with the paper's laws and the error signals of observation.py:
 
 1. ROTATE_ROBOT, ``U = [0, -k1 e_au, 0]``: turn until the desired camera lies on the robot's
    heading line. ``e_au = -f tan(bearing)`` is the actual epipole in the frame of the heading
    (the paper's e_au when the camera looks ahead, ``phi = 0``). The epipole fixes the line, not
    the side: we pick the side (goal ahead and drive forward, or behind and drive backward) that
-   leaves the final pan ``phi`` smallest, so stage 2 is always within a +-90 degree servo. If
-   that side is more than 90 degrees away the epipole is taken at infinity (full-rate turn).
-   With ``control.hold_camera_stage1`` (default) the pan counter-rotates, ``u3 = -u2``, so the
-   camera keeps its view while the robot turns (the paper lets it turn with the robot, which
-   loses the scene for turns larger than the field of view; measured in the report).
+   leaves the final pan smallest, so stage 2 always fits a +-90 degree servo (the calibrated
+   baseline direction, ``TwoView.baseline_in_a``, resolves front from back). If that side is
+   more than 90 degrees away the epipole is taken at infinity (a full-rate turn). With
+   ``control.hold_camera_stage1`` (default) the pan counter-rotates (``u3 = -u2``) so the camera
+   keeps its view while the robot turns; the paper lets it turn with the robot, which loses the
+   scene for turns wider than the field of view.
 2. ALIGN_CAMERA, ``U = [0, 0, -k2 (e_au - e_du)]``: pan until the actual camera has the desired
-   yaw; ``e_au - e_du`` in its angular form ``f tan(yaw_error)``. With no usable baseline the
-   camera is already at the goal position and the feature azimuth error ``err_rot`` is used.
-3. TRANSLATE, ``U = [-k3 Err_pix, 0, 0]``: drive along the heading; Err_pix is signed (negative
-   = goal ahead), so the sign of u1 says forward or backward and flips by itself on an overshoot.
-4. ALIGN_ROBOT, ``U = [0, -k4 Err_pix, -k5 phi]``: turn the robot to the camera heading while
-   the camera compensates; Err_pix is here the rotational error ``err_rot``. Optional
-   (``control.align_robot``), as in the paper.
+   yaw; ``e_au - e_du`` in its angular form ``f tan(yaw_error)``. Without a ground baseline (the
+   camera is already at the goal position) the feature azimuth error ``err_rot`` replaces it.
+3. TRANSLATE, ``U = [-k3 Err_pix, 0, 0]``: drive along the heading. Err_pix is signed (negative
+   = goal ahead, by the disparity vote of observation.py), so u1's sign says forward or
+   backward and flips by itself after an overshoot. With ``control.realign_threshold_px`` > 0,
+   a goal that has left the heading line (stage 1 ended on a noisy epipole) sends the servo back
+   to stage 1, once the offset is clear of the epipole's own noise.
+4. ALIGN_ROBOT, the paper's ``U = [0, -k4 Err_pix, -k5 phi]`` (Err_pix = ``err_rot``, the
+   rotational error): the pan moves at ``-k5 phi`` relative to the robot and the camera's world
+   yaw at ``-k4 Err_pix``, i.e. the robot turns under a camera that holds the view. As in stage
+   1 the turn is commanded to the robot (``u2 = k5 phi``) and the pan takes up the difference
+   with the turn the base really makes after its acceleration ramp; written literally, the
+   robot lags the pan by ``k5 phi / (k4 f)`` (23 degrees at phi = 35 with k4 = 0.005, k5 = 1) and
+   the view is lost. Optional (``control.align_robot``), as in the paper.
 
    Offset mount: a unicycle turns about its axle midpoint, so a pan axis displaced by
    ``o = (ox, oy)`` moves while stage 4 turns the robot (by ``2 |o| sin(phi/2)``, 6 cm for the
-   Create's 8 cm at 45 degrees). No visual law can avoid it (the camera point cannot move
-   sideways while the heading is also prescribed) but the geometry is known: stage 4 then runs
-   three legs: ADVANCE a metric ``a = ox (1 - cos phi) + oy sin phi - b cos phi`` along the
-   heading (dead-reckoned from the commanded speed), ROTATE (the paper's law), RETURN along the
-   new heading ``b = oy tan(phi/2) - ox``, closed by vision with stage 3's law, which ends with
-   the pan axis, hence the camera, exactly on the goal.
+   Create's 8 cm at 45 degrees). No visual law avoids it (the camera point cannot move sideways
+   while the heading is prescribed too), but the geometry is known, so stage 4 runs three legs:
+   ADVANCE a metric ``a = ox (1 - cos phi) + oy sin phi - b cos phi`` along the heading
+   (dead-reckoned from the commanded speed, braking to rest), ROTATE (the law above), RETURN
+   along the new heading ``b = oy tan(phi/2) - ox``, closed by vision with stage 3's law: the
+   pan axis, hence the camera, ends on the goal.
 
 Ending a stage: its error below its threshold for ``control.settle_ticks`` consecutive ticks
 (e_au: ``e_au_threshold_px``; e_au - e_du and err_rot: ``e_diff_threshold_px``; Err_pix:
-``err_pix_threshold_px``; phi: ``phi_threshold_deg``). Errors may be smoothed by an EMA
-(``control.filter_alpha``; 1 = raw) against the epipole jitter the paper saw on real robots.
+``err_pix_threshold_px``; phi: ``phi_threshold_deg``).
+
+Noisy epipoles (the paper saw them jitter on the real robots): the epipole errors (stages 1, 2
+and the realign test) are smoothed by an exponential moving average (``control.filter_alpha``;
+1 = raw). It runs on a quantity the stage's own motion leaves unchanged (the bearing from the
+camera axis while the camera holds its view, the yaw error minus phi while only the pan moves),
+so it adds no lag to the loop, and its running variance then measures the epipole's noise: an
+error within ``NOISE_SIGMAS`` standard deviations of zero counts as zero (the epipole cannot say
+better; near the goal its noise grows as the baseline shrinks). Err_pix and err_rot are
+averages over all the inliers already and are used raw: a lag there overshoots the goal.
 
 Failure outcomes, both terminal with a stop command:
 
 * LOST: the view was unusable (fewer than ``control.min_matches`` matches, or the geometry
-  failed) for ``control.lost_ticks`` consecutive ticks. Every unusable tick already commands a
-  stop: the robot never moves blindly. The caller sweeps the camera, then relocalizes.
+  failed) for ``control.lost_ticks`` consecutive ticks. Every unusable tick already stops the
+  robot (at the base's deceleration limit, the pan holding the view): it never moves blindly.
+  The caller sweeps the camera, then relocalizes.
 * TIMED_OUT: a stage lasted longer than ``control.stage_timeout_s``.
 
 ``state.failed_in`` names the stage either happened in.
@@ -62,10 +78,12 @@ from onboard.control.unicycle import STOP, Command, UnicycleParams, clamp, ramp,
 MAX_BEARING = math.radians(89.0)
 #: the side chosen in stage 1 changes only when the other needs this much less final pan
 SIDE_HYSTERESIS = math.radians(10.0)
-#: speed of the dead-reckoned ADVANCE leg of stage 4 (slow, so the base's ramp stays symmetric)
+#: speed of the dead-reckoned ADVANCE leg of stage 4
 ADVANCE_SPEED_M_S = 0.1
 #: the ADVANCE leg is complete within this distance (m)
 ADVANCE_TOLERANCE_M = 1e-3
+#: an epipole error within this many standard deviations of its filtered mean counts as zero
+NOISE_SIGMAS = 3.0
 
 
 class Stage(IntEnum):
@@ -103,7 +121,15 @@ class ServoState:
     time_in_stage: float = 0.0
     settled_ticks: int = 0  # consecutive ticks with the stage error below threshold
     lost_ticks: int = 0  # consecutive unusable views
-    error: float = math.nan  # the stage's (filtered) error: px, or rad for phi in stage 4
+    error: float = math.nan  # the stage's (filtered) error: px, or m left on stage 4's ADVANCE leg
+    mean: float = math.nan  # the stage's filter: mean and variance of its filtered quantity
+    var: float = 0.0
+    heading_mean: float = math.nan  # stage 3: filtered e_au of the heading line (px), for realigning
+    heading_var: float = 0.0
+    realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
+    yaw_mean: float = math.nan  # stage 3 / RETURN: the camera's (constant) yaw error, averaged (rad)
+    yaw_count: int = 0
+    realigning: bool = False  # back in stage 1 from stage 3
     drive_sign: int = 0  # stage 1's side: +1 goal ahead of the heading, -1 behind, 0 undecided
     advance_m: float = 0.0  # stage 4 ADVANCE leg length
     travelled_m: float = 0.0  # dead-reckoned along the ADVANCE leg
@@ -135,7 +161,7 @@ class FourStageServo:
         return ServoState()
 
     def step(self, obs: ServoObservation, state: ServoState) -> tuple[Command, ServoState]:
-        """One tick: the saturated command for the coming tick and the next state."""
+        """One tick: the saturated, ramped command for the coming tick and the next state."""
         if state.stage.terminal:
             return STOP, state
         t0 = obs.t if state.stage_t0 is None else state.stage_t0
@@ -148,42 +174,63 @@ class FourStageServo:
             lost = st.lost_ticks + 1
             if lost >= self.cfg.lost_ticks:
                 return self._fail(st, Stage.LOST, f"view lost: {obs.matches} matches, geometry {obs.status}")
-            return STOP, replace(st, lost_ticks=lost, last_command=STOP)
+            # nothing to steer by: stop at the base's deceleration limit, the pan holding the view
+            cmd = self._output(st.last_command, STOP, True, obs.phi)
+            return cmd, replace(st, lost_ticks=lost, last_command=cmd)
         st = replace(st, lost_ticks=0)
+        compensate = True
         if st.stage == Stage.ROTATE_ROBOT:
             cmd, st = self._rotate_robot(obs, st)
+            compensate = self.cfg.hold_camera_stage1
         elif st.stage == Stage.ALIGN_CAMERA:
             cmd, st = self._align_camera(obs, st)
         elif st.stage == Stage.TRANSLATE:
             cmd, st = self._translate(obs, st)
         else:
             cmd, st = self._align_robot(obs, st)
-        cmd = ramp(state.last_command, saturate(cmd, self.robot, obs.phi, self.dt), self.robot, self.dt)
-        if state.stage == Stage.ROTATE_ROBOT and self.cfg.hold_camera_stage1:
-            # counter-rotate the pan at the rate the base really turns (after its ramp)
-            cmd = saturate(replace(cmd, u3=-cmd.u2), self.robot, obs.phi, self.dt)
+        cmd = self._output(state.last_command, cmd, compensate, obs.phi)
         return cmd, replace(st, last_command=cmd)
+
+    def _output(self, last: Command, cmd: Command, compensate: bool, phi: float) -> Command:
+        """Saturate, ramp (u1, u2) as the base will, and with ``compensate`` let the pan cancel the turn.
+
+        With ``compensate`` the stages give u3 as the camera's rate in the world; the pan then
+        turns at ``u3 - u2_applied``, with u2_applied the turn rate the base really reaches this tick
+        after its acceleration ramp (``drivers.base.MobileBase.drive`` ramps the same way).
+        """
+        out = ramp(last, saturate(cmd, self.robot, phi, self.dt), self.robot, self.dt)
+        if compensate:
+            out = replace(out, u3=cmd.u3 - out.u2)
+        return saturate(out, self.robot, phi, self.dt)
 
     # stages ----------------------------------------------------------------------------------
 
     def _rotate_robot(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
+        # a realign turned the robot under a camera holding its view: its yaw is untouched, stage 2
+        # has nothing to do and stage 3 resumes with the yaw estimate it had
+        after = Stage.TRANSLATE if st.realigning and self.cfg.hold_camera_stage1 else Stage.ALIGN_CAMERA
         if not obs.baseline_defined:  # at the goal position (up to height): no line to align to
-            return STOP, self._settle(st, 0.0, True, Stage.ALIGN_CAMERA)
-        side = self._choose_side(obs, st.drive_sign)
-        target = obs.bearing if side > 0 else wrap_angle(obs.bearing + math.pi)
+            return STOP, self._settle(replace(st, error=0.0), True, after)
+        if self.cfg.hold_camera_stage1:  # the camera holds still: its bearing from its axis is constant
+            mean, var = self._ema(st.mean, st.var, wrap_angle(obs.bearing - obs.phi), math.pi)
+            bearing = wrap_angle(mean + obs.phi)
+        else:
+            mean, var = self._ema(st.mean, st.var, obs.bearing, math.pi)
+            bearing = mean
+        side = self._choose_side(bearing, obs.yaw_error, obs.phi, st.drive_sign)
+        target = bearing if side > 0 else wrap_angle(bearing + math.pi)
         e_au = -obs.fx * math.tan(clamp(target, -MAX_BEARING, MAX_BEARING))
-        e = self._filter(st, e_au)
-        st = replace(st, drive_sign=side)
-        below = abs(e) < self.cfg.e_au_threshold_px
-        return Command(0.0, -self.cfg.k1 * e, 0.0), self._settle(st, e, below, Stage.ALIGN_CAMERA)
+        below = abs(target) < max(math.atan(self.cfg.e_au_threshold_px / obs.fx), NOISE_SIGMAS * self._noise(var))
+        st = replace(st, mean=mean, var=var, error=e_au, drive_sign=side)
+        return Command(0.0, -self.cfg.k1 * e_au, 0.0), self._settle(st, below, after)
 
-    def _choose_side(self, obs: ServoObservation, current: int) -> int:
+    def _choose_side(self, bearing: float, yaw_error: float, phi: float, current: int) -> int:
         """+1: goal ahead after stage 1 (drive forward), -1: behind; whichever needs less final pan.
 
         Turning the heading by ``a`` leaves the final pan ``phi - yaw_error - a``.
         """
-        ahead = abs(wrap_angle(obs.phi - obs.yaw_error - obs.bearing))
-        behind = abs(wrap_angle(obs.phi - obs.yaw_error - obs.bearing - math.pi))
+        ahead = abs(wrap_angle(phi - yaw_error - bearing))
+        behind = abs(wrap_angle(phi - yaw_error - bearing - math.pi))
         if current > 0 and ahead <= behind + SIDE_HYSTERESIS:
             return 1
         if current < 0 and behind <= ahead + SIDE_HYSTERESIS:
@@ -191,23 +238,50 @@ class FourStageServo:
         return 1 if ahead <= behind else -1
 
     def _align_camera(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
-        raw = obs.e_diff if obs.baseline_defined else obs.err_rot
-        e = self._filter(st, raw)
-        cmd = Command(0.0, 0.0, -self.cfg.k2 * e)
-        return cmd, self._settle(st, e, abs(e) < self.cfg.e_diff_threshold_px, Stage.TRANSLATE)
+        # only the pan moves: yaw_error - phi is constant, the filter on it adds no lag
+        raw = obs.yaw_error if obs.baseline_defined else math.atan(obs.err_rot / obs.fx)
+        mean, var = self._ema(st.mean, st.var, raw - obs.phi, math.pi / 2)
+        yaw = mean + obs.phi
+        e_diff = obs.fx * math.tan(yaw)
+        below = abs(yaw) < max(math.atan(self.cfg.e_diff_threshold_px / obs.fx), NOISE_SIGMAS * self._noise(var))
+        st = self._settle(replace(st, mean=mean, var=var, error=e_diff), below, Stage.TRANSLATE)
+        if st.stage == Stage.TRANSLATE:  # the yaw left over: stage 3 does not turn, it stays
+            st = replace(st, yaw_mean=yaw, yaw_count=1)
+        return Command(0.0, 0.0, -self.cfg.k2 * e_diff), st
 
-    def _err_pix(self, obs: ServoObservation) -> float:
+    def _err_pix(self, obs: ServoObservation, st: ServoState) -> tuple[float, ServoState]:
+        """Stage 3's Err_pix with the camera's yaw error removed, averaged over the stage.
+
+        Nothing turns while the robot translates, so the yaw left over from stage 2 is a constant:
+        its average over the stage's calibrated estimates (TwoView.R with a baseline) beats any
+        single frame's, and is still there when the baseline vanishes near the goal.
+        """
+        yaw, n = st.yaw_mean, st.yaw_count
+        if obs.status == "ok" and math.isfinite(obs.yaw_R):
+            yaw = obs.yaw_R if n == 0 or math.isnan(yaw) else yaw + (obs.yaw_R - yaw) / (n + 1)
+            n += 1
+        err = obs.err_pix0 - (yaw if math.isfinite(yaw) else 0.0) * obs.err_pix_per_yaw
         if self.cfg.err_pix == "max":  # the paper's statistic, with the flow vote's sign
-            return math.copysign(obs.err_pix_max, obs.err_pix)
-        return obs.err_pix
+            err = math.copysign(obs.err_pix_max, err)
+        return err, replace(st, yaw_mean=yaw, yaw_count=n)
 
     def _translate(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
-        e = self._filter(st, self._err_pix(obs))
-        cmd = Command(-self.cfg.k3 * e, 0.0, 0.0)
-        below = abs(e) < self.cfg.err_pix_threshold_px
+        err, st = self._err_pix(obs, st)
+        st = replace(st, error=err)
+        cmd = Command(-self.cfg.k3 * st.error, 0.0, 0.0)
+        if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined:
+            line = -obs.fx * math.tan(clamp(math.atan(math.tan(obs.bearing)), -MAX_BEARING, MAX_BEARING))
+            h, hv = self._ema(st.heading_mean, st.heading_var, line)
+            off = abs(h) > max(self.cfg.realign_threshold_px, NOISE_SIGMAS * self._noise(hv))
+            count = st.realign_ticks + 1 if off else 0
+            if count >= self.cfg.settle_ticks:
+                return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True,
+                                     yaw_mean=st.yaw_mean, yaw_count=st.yaw_count)
+            st = replace(st, heading_mean=h, heading_var=hv, realign_ticks=count)
+        below = abs(st.error) < self.cfg.err_pix_threshold_px
         if not self.cfg.align_robot:
-            return cmd, self._settle(st, e, below, Stage.DONE)
-        st = self._settle(st, e, below, Stage.ALIGN_ROBOT)
+            return cmd, self._settle(st, below, Stage.DONE)
+        st = self._settle(st, below, Stage.ALIGN_ROBOT)
         if st.stage == Stage.ALIGN_ROBOT:
             leg = Leg.ADVANCE if self.robot.has_offset else Leg.ROTATE
             st = replace(st, leg=leg, advance_m=self._advance_length(obs.phi), travelled_m=0.0)
@@ -222,38 +296,67 @@ class FourStageServo:
     def _align_robot(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
         if st.leg == Leg.ADVANCE:
             remaining = st.advance_m - st.travelled_m
-            if abs(remaining) < ADVANCE_TOLERANCE_M:
-                return STOP, replace(st, leg=Leg.ROTATE, settled_ticks=0, error=math.nan)
-            speed = min(ADVANCE_SPEED_M_S, self.robot.max_speed_m_s, abs(remaining) / self.dt)
+            stopped = abs(st.last_command.u1) <= self.robot.max_accel_m_s2 * self.dt
+            if abs(remaining) < ADVANCE_TOLERANCE_M and stopped:
+                return STOP, self._next_leg(st, Leg.ROTATE)
+            # the braking curve: arrive at rest, so ROTATE starts with the wheels still
+            speed = min(ADVANCE_SPEED_M_S, self.robot.max_speed_m_s, abs(remaining) / self.dt,
+                        math.sqrt(2.0 * self.robot.max_accel_m_s2 * abs(remaining)))
             return Command(math.copysign(speed, remaining), 0.0, 0.0), replace(st, error=remaining)
         if st.leg == Leg.RETURN:
-            e = self._filter(st, self._err_pix(obs))
-            return Command(-self.cfg.k3 * e, 0.0, 0.0), self._settle(
-                st, e, abs(e) < self.cfg.err_pix_threshold_px, Stage.DONE)
-        e = self._filter(st, obs.err_rot)
-        turn = self.robot.max_turn_rate_rad_s  # the pan may not outrun the robot's compensation
-        cmd = Command(0.0, -self.cfg.k4 * e, clamp(-self.cfg.k5 * obs.phi, -turn, turn))
-        below = abs(obs.phi) < self.phi_threshold and abs(e) < self.cfg.e_diff_threshold_px
+            err, st = self._err_pix(obs, st)
+            st = replace(st, error=err)
+            return Command(-self.cfg.k3 * st.error, 0.0, 0.0), self._settle(
+                st, abs(st.error) < self.cfg.err_pix_threshold_px, Stage.DONE)
+        st = replace(st, error=obs.err_rot)
+        # phi' = -k5 phi relative to the robot, camera' = -k4 Err_pix in the world (see _output)
+        cmd = Command(0.0, self.cfg.k5 * obs.phi, -self.cfg.k4 * st.error)
+        below = abs(obs.phi) < self.phi_threshold and abs(st.error) < self.cfg.e_diff_threshold_px
         if not self.robot.has_offset:
-            return cmd, self._settle(st, e, below, Stage.DONE)
+            return cmd, self._settle(st, below, Stage.DONE)
         settled = st.settled_ticks + 1 if below else 0
         if settled >= self.cfg.settle_ticks:
-            return cmd, replace(st, leg=Leg.RETURN, settled_ticks=0, error=math.nan)
-        return cmd, replace(st, settled_ticks=settled, error=e)
+            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw_mean=math.atan(st.error / obs.fx), yaw_count=1)
+        return cmd, replace(st, settled_ticks=settled)
 
     # bookkeeping -----------------------------------------------------------------------------
 
-    def _filter(self, st: ServoState, raw: float) -> float:
-        if math.isnan(st.error) or self.cfg.filter_alpha >= 1.0:
-            return raw
-        return st.error + self.cfg.filter_alpha * (raw - st.error)
+    def _ema(self, mean: float, var: float, raw: float, period: float | None = None) -> tuple[float, float]:
+        """Exponential moving mean and variance (weight ``control.filter_alpha`` for the new sample).
 
-    def _settle(self, st: ServoState, e: float, below: bool, next_stage: Stage) -> ServoState:
+        ``period``: the quantity is an angle modulo ``2 * period`` (differences are wrapped).
+        """
+        a = self.cfg.filter_alpha
+        if math.isnan(mean) or a >= 1.0:
+            return raw, 0.0
+        d = raw - mean
+        if period is not None:
+            d = math.remainder(d, 2.0 * period)
+        out = mean + a * d
+        if period is not None:
+            out = math.remainder(out, 2.0 * period)
+        return out, (1.0 - a) * (var + a * d * d)
+
+    def _noise(self, var: float) -> float:
+        """Standard deviation of the filtered mean for raw samples of variance ``var`` (0 unfiltered)."""
+        a = self.cfg.filter_alpha
+        return math.sqrt(var * a / (2.0 - a))
+
+    def _settle(self, st: ServoState, below: bool, next_stage: Stage) -> ServoState:
         settled = st.settled_ticks + 1 if below else 0
         if settled < self.cfg.settle_ticks:
-            return replace(st, settled_ticks=settled, error=e)
-        return replace(st, stage=next_stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
-                       settled_ticks=0, error=math.nan)
+            return replace(st, settled_ticks=settled)
+        return self._enter(st, next_stage)
+
+    def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
+        return replace(st, leg=leg, settled_ticks=0, error=math.nan, mean=math.nan, var=0.0)
+
+    def _enter(self, st: ServoState, stage: Stage) -> ServoState:
+        resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)
+        return replace(st, stage=stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
+                       settled_ticks=0, error=math.nan, mean=math.nan, var=0.0, heading_mean=math.nan,
+                       heading_var=0.0, realign_ticks=0, realigning=False,
+                       yaw_mean=st.yaw_mean if resume else math.nan, yaw_count=st.yaw_count if resume else 0)
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.config import Config
-from onboard.control.observation import ServoObservation, observe
+from onboard.control.observation import ServoObservation, observe, servo_params
 from onboard.control.servo import FourStageServo, Stage
 from onboard.control.unicycle import (
     STOP,
@@ -161,6 +161,8 @@ def make_scenario(rng: np.random.Generator, cfg: Config, *, tilt_deg: float | No
         desired = CameraPose(0.0, 0.0, rng.uniform(0.2, 1.2), rng.uniform(-math.pi, math.pi), tilt_d)
         desired_camera = replace(_random_camera(rng), tilt_rad=tilt_d, height_m=desired.height_m)
         points = _points_in_view(rng, desired, desired_camera)
+        if points is None:
+            continue
         _, at_goal = project(points, replace(desired, height_m=robot.height_m, tilt_rad=tilt_a), actual_camera)
         if at_goal.sum() < GOAL_POINTS:
             continue
@@ -179,18 +181,23 @@ def make_scenario(rng: np.random.Generator, cfg: Config, *, tilt_deg: float | No
     raise ValueError("no random scene gives the two views enough common points for these settings")
 
 
-def _points_in_view(rng: np.random.Generator, pose: CameraPose, camera: CameraModel) -> FloatArray:
-    """Random points in front of the desired camera until VISIBLE_POINTS are in its image."""
+def _points_in_view(rng: np.random.Generator, pose: CameraPose, camera: CameraModel) -> FloatArray | None:
+    """Random points in front of the desired camera until VISIBLE_POINTS are in its image.
+
+    None when the camera sees too little of the point volume (e.g. tilted steeply at the floor).
+    """
     half_fov = math.atan(camera.width / 2 / camera.fx) * 1.3
     kept: list[FloatArray] = []
-    while sum(len(k) for k in kept) < VISIBLE_POINTS:
+    for _ in range(20):
         n = 4 * VISIBLE_POINTS
         az = pose.yaw + rng.uniform(-half_fov, half_fov, n)
         d = rng.uniform(*POINT_DEPTH_M, n)
         pts = np.column_stack((pose.x + d * np.cos(az), pose.y + d * np.sin(az), rng.uniform(*POINT_HEIGHT_M, n)))
         _, seen = project(pts, pose, camera)
         kept.append(pts[seen])
-    return np.concatenate(kept)[:VISIBLE_POINTS]
+        if sum(len(k) for k in kept) >= VISIBLE_POINTS:
+            return np.concatenate(kept)[:VISIBLE_POINTS]
+    return None
 
 
 def errors_to_goal(pose: CameraPose, goal: CameraPose) -> tuple[float, float]:
@@ -204,7 +211,7 @@ def run_trial(scenario: Scenario, cfg: Config, rng: np.random.Generator, *, nois
     """Close the loop from the scenario's start until the servo ends (or every stage timed out)."""
     sc = scenario
     servo = FourStageServo(cfg.control, sc.robot)
-    params = RansacParams.from_config(cfg.vision)
+    params = servo_params(cfg)
     dt = 1.0 / cfg.control.loop_hz
     max_steps = math.ceil(5 * cfg.control.stage_timeout_s / dt)  # four stages + stage-4 legs
     pix_d, _ = project(sc.points, sc.desired_pose, sc.desired_camera)

@@ -1,0 +1,129 @@
+"""The servo's error signals from two views: epipoles, bearing, yaw error, signed Err_pix, err_rot."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from onboard.control.observation import observe
+from onboard.control.unicycle import CameraPose
+from onboard.sim.servo import level_rotation, project
+from onboard.vision.camera import CameraModel
+from onboard.vision.geometry import RansacParams
+
+PARAMS = RansacParams()
+ACTUAL = CameraModel(300.0, 300.0, 160.0, 120.0, tilt_rad=math.radians(5.0))
+DESIRED = CameraModel(520.0, 515.0, 330.0, 236.0, 640, 480, tilt_rad=math.radians(-20.0))  # other robot
+
+
+def _points(rng: np.random.Generator, n: int = 400) -> np.ndarray:
+    """Points 3-9 m ahead of the world origin along +x, 0-2.5 m high."""
+    return np.column_stack((rng.uniform(3.0, 9.0, n), rng.uniform(-4.0, 4.0, n), rng.uniform(0.0, 2.5, n)))
+
+
+def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0, noise: float = 0.0):  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(seed)
+    P = _points(rng)
+    cam_a = replace(ACTUAL, tilt_rad=actual.tilt_rad)
+    cam_d = replace(DESIRED, tilt_rad=desired.tilt_rad)
+    pa, sa = project(P, actual, cam_a)
+    pd, sd = project(P, desired, cam_d)
+    both = sa & sd
+    pa, pd = pa[both] + rng.normal(0, noise, (both.sum(), 2)), pd[both] + rng.normal(0, noise, (both.sum(), 2))
+    return observe(cam_a.to_canonical(pa), cam_d.to_canonical(pd), cam_a, phi, 1.25, PARAMS, focal_b=cam_d.fx)
+
+
+def _truth(actual: CameraPose, desired: CameraPose) -> tuple[float, float]:
+    """True e_au (px) and bearing from the camera axis, from the 3-D centres."""
+    d = np.array([desired.x - actual.x, desired.y - actual.y, desired.height_m - actual.height_m])
+    c = level_rotation(actual.yaw) @ d
+    return ACTUAL.fx * c[0] / c[2], math.atan2(-c[0], c[2])
+
+
+@pytest.mark.parametrize("dx, dy, yaw_deg", [(1.5, 0.3, 10.0), (2.0, -0.6, -12.5), (1.0, 0.9, 25.0)])
+def test_epipole_bearing_and_yaw_error_match_the_geometry(dx: float, dy: float, yaw_deg: float) -> None:
+    desired = CameraPose(dx, dy, 0.9, 0.0, math.radians(-20.0))
+    actual = CameraPose(0.0, 0.0, 0.3, math.radians(yaw_deg), math.radians(5.0))
+    phi = math.radians(20.0)
+    obs = _observe(actual, desired, phi)
+    e_au, bearing_cam = _truth(actual, desired)
+    assert obs.status == "ok" and obs.baseline_defined
+    assert obs.e_au == pytest.approx(e_au, rel=1e-3, abs=0.05)
+    # bearing is measured from the robot heading: the camera axis plus phi
+    assert obs.bearing == pytest.approx(bearing_cam + phi, abs=1e-4)
+    # yaw error = actual yaw - desired yaw (mod pi), from e_au and e_du alone
+    assert obs.yaw_error == pytest.approx(math.radians(yaw_deg), abs=1e-4)
+    assert obs.e_diff == pytest.approx(obs.fx * math.tan(math.radians(yaw_deg)), rel=1e-3)
+    # the raw epipoles agree with the angular form: atan(e_au/f) - atan(e_du/f) = yaw error
+    assert math.atan(obs.e_au / obs.fx) - math.atan(obs.e_du / obs.fx) == pytest.approx(math.radians(yaw_deg),
+                                                                                       abs=1e-4)
+
+
+def test_yaw_error_stays_finite_when_both_epipoles_are_at_infinity() -> None:
+    # the baseline perpendicular to both optical axes: e_au, e_du huge, their difference meaningless
+    desired = CameraPose(0.0, 1.0, 0.5, 0.0, 0.0)
+    actual = CameraPose(0.0, 0.0, 0.5, math.radians(3.0), 0.0)
+    obs = _observe(actual, desired, 0.0)
+    assert abs(obs.e_au) > 3000 and abs(obs.e_du) > 3000
+    assert obs.yaw_error == pytest.approx(math.radians(3.0), abs=1e-3)
+    assert obs.bearing == pytest.approx(math.radians(87.0), abs=1e-3)
+
+
+@pytest.mark.parametrize("phi_deg", [0.0, 35.0, -60.0])
+def test_err_pix_is_negative_with_the_goal_ahead_positive_behind(phi_deg: float) -> None:
+    """Robot heading along the baseline; the camera (same yaw as desired) panned by phi."""
+    phi = math.radians(phi_deg)
+    yaw = math.radians(10.0)
+    heading = yaw - phi
+    for dist, sign in ((0.8, -1), (-0.8, 1)):  # goal ahead of the robot, or behind it
+        desired = CameraPose(0.0, 0.0, 0.6, yaw, 0.0)
+        actual = CameraPose(-dist * math.cos(heading), -dist * math.sin(heading), 0.3, yaw, 0.0)
+        obs = _observe(actual, desired, phi)
+        assert math.copysign(1.0, obs.err_pix) == sign
+        assert abs(obs.err_pix) > 3.0
+        assert obs.err_pix_max >= abs(obs.err_pix)
+
+
+def test_err_pix_shrinks_to_zero_at_the_goal_despite_height_and_tilt() -> None:
+    desired = CameraPose(0.0, 0.0, 0.9, 0.2, math.radians(-20.0))
+    errs = []
+    for dist in (1.0, 0.5, 0.2, 0.05):
+        actual = CameraPose(-dist * math.cos(0.2), -dist * math.sin(0.2), 0.3, 0.2, math.radians(5.0))
+        errs.append(_observe(actual, desired, 0.0).err_pix)
+    assert all(e < 0 for e in errs)
+    assert abs(errs[0]) > abs(errs[1]) > abs(errs[2]) > abs(errs[3])
+    assert abs(errs[3]) < 1.0
+
+
+def test_err_rot_is_the_yaw_for_a_pure_rotation_and_no_baseline_is_reported() -> None:
+    desired = CameraPose(0.0, 0.0, 0.4, 0.0, math.radians(-20.0))
+    actual = replace(desired, yaw=math.radians(-4.0), tilt_rad=math.radians(5.0))
+    obs = _observe(actual, desired, 0.0)
+    assert obs.status == "no_baseline" and obs.usable and not obs.baseline_defined
+    assert obs.err_rot == pytest.approx(ACTUAL.fx * math.tan(math.radians(-4.0)), abs=1e-6)
+    assert math.isnan(obs.e_au) and math.isnan(obs.bearing)
+    assert abs(obs.err_pix) < 0.05  # E's R removes the yaw: no translational disparity left
+
+
+def test_too_few_matches_give_an_unusable_observation() -> None:
+    xa = np.zeros((5, 2))
+    obs = observe(xa, xa, ACTUAL, 0.0, 0.0, PARAMS)
+    assert obs.status == "too_few_matches" and not obs.usable and obs.matches == 5
+    with pytest.raises(ValueError, match="pairs"):
+        observe(np.zeros((9, 2)), np.zeros((8, 2)), ACTUAL, 0.0, 0.0, PARAMS)
+
+
+def test_nan_rows_are_dropped_before_the_estimate() -> None:
+    desired = CameraPose(1.5, 0.3, 0.9, 0.0, 0.0)
+    actual = CameraPose(0.0, 0.0, 0.3, 0.1, 0.0)
+    rng = np.random.default_rng(3)
+    P = _points(rng)
+    pa, sa = project(P, actual, ACTUAL)
+    pd, sd = project(P, desired, ACTUAL)
+    xa, xb = ACTUAL.to_canonical(pa[sa & sd]), ACTUAL.to_canonical(pd[sa & sd])
+    xa[:7] = np.nan
+    obs = observe(xa, xb, ACTUAL, 0.0, 0.0, PARAMS)
+    assert obs.status == "ok" and obs.matches == len(xa) - 7

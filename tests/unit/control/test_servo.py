@@ -1,0 +1,273 @@
+"""The four-stage servo as a pure step function, driven by hand-made observations."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from onboard.config import ControlConfig, config_from_dict
+from onboard.control.observation import ServoObservation
+from onboard.control.servo import FourStageServo, Leg, ServoState, Stage
+from onboard.control.unicycle import STOP, Command, UnicycleParams, UnicycleState, camera_pose, integrate
+
+F = 300.0
+CFG = config_from_dict({"control": {"k1": 0.004, "k2": 0.005, "k3": 0.04, "k4": 0.006, "k5": 0.8,
+                                    "settle_ticks": 3, "lost_ticks": 3, "stage_timeout_s": 10.0,
+                                    "err_pix_threshold_px": 0.5}}).control
+ROBOT = UnicycleParams()
+DT = 1.0 / CFG.loop_hz
+
+
+def obs(t: float = 0.0, **kw: float | str | int) -> ServoObservation:
+    base: dict[str, float | str | int] = dict(t=t, phi=0.0, fx=F, matches=100, inliers=90, status="ok", e_au=0.0,
+                                              e_du=0.0, bearing=0.0, yaw_error=0.0, horizontal_baseline=1.0,
+                                              err_pix=0.0, err_pix_max=0.0, err_rot=0.0)
+    base.update(kw)
+    base.setdefault("err_pix0", base["err_pix"])  # no yaw left over: Err_pix is the raw vote
+    base.setdefault("err_pix_per_yaw", 0.0)
+    return ServoObservation(**base)  # type: ignore[arg-type]
+
+
+def servo(**control: object) -> FourStageServo:
+    return FourStageServo(dataclasses.replace(CFG, **control), ROBOT)
+
+
+def in_stage(stage: Stage, **kw: object) -> ServoState:
+    return dataclasses.replace(ServoState(stage=stage), **kw)  # type: ignore[arg-type]
+
+
+def test_stage1_turns_towards_the_goal_with_the_paper_law_and_the_pan_holds_the_view() -> None:
+    s = servo()
+    cmd, state = s.step(obs(bearing=math.radians(1.0)), s.initial_state())
+    e_au = -F * math.tan(math.radians(1.0))  # the epipole in the heading frame
+    assert cmd.u2 == pytest.approx(-CFG.k1 * e_au) and cmd.u2 > 0  # goal on the left: turn left
+    assert cmd.u3 == pytest.approx(-cmd.u2) and cmd.u1 == 0.0
+    assert state.stage == Stage.ROTATE_ROBOT and state.error == pytest.approx(e_au) and state.drive_sign == 1
+    paper = servo(hold_camera_stage1=False)
+    cmd, _ = paper.step(obs(bearing=math.radians(-1.0)), paper.initial_state())
+    assert cmd.u2 < 0 and cmd.u3 == 0.0
+
+
+def test_stage1_picks_the_side_that_keeps_the_final_pan_small() -> None:
+    s = servo()
+    # goal 100 deg to the left, desired camera looking like ours: ahead would need 100 deg of pan,
+    # behind 80: align the back with the goal (turn right by 80) and drive backwards later
+    cmd, state = s.step(obs(bearing=math.radians(100.0)), s.initial_state())
+    assert state.drive_sign == -1 and cmd.u2 < 0
+    # the same goal but the desired camera looks 60 deg further left: now ahead needs only 40
+    cmd, state = s.step(obs(bearing=math.radians(100.0), yaw_error=math.radians(-60.0)), s.initial_state())
+    assert state.drive_sign == 1 and cmd.u2 > 0
+    # hysteresis: a side once chosen survives a marginally better other side
+    _, state = s.step(obs(bearing=math.radians(86.0)), in_stage(Stage.ROTATE_ROBOT, drive_sign=-1))
+    assert state.drive_sign == -1
+
+
+def test_a_stage_ends_after_settle_ticks_below_threshold_and_a_spike_restarts_the_count() -> None:
+    s = servo()
+    state = s.initial_state()
+    small, big = math.radians(0.2), math.radians(3.0)  # e_au 1.05 px and 15.7 px vs threshold 2
+    seq = [small, small, big, small, small, small]
+    stages = []
+    for k, b in enumerate(seq):
+        _, state = s.step(obs(t=k * DT, bearing=b), state)
+        stages.append(state.stage)
+    assert stages[:5] == [Stage.ROTATE_ROBOT] * 5 and stages[5] == Stage.ALIGN_CAMERA
+    assert state.ticks_in_stage == 0 and state.stage_t0 == pytest.approx(5 * DT)
+
+
+def test_stage1_is_skipped_without_a_ground_baseline() -> None:
+    s = servo()
+    state = s.initial_state()
+    for k in range(3):  # the cameras one above the other: no line to align to
+        cmd, state = s.step(obs(t=k * DT, horizontal_baseline=0.02, bearing=math.radians(70.0)), state)
+        assert cmd == STOP
+    assert state.stage == Stage.ALIGN_CAMERA
+
+
+def test_stage2_pans_by_the_angular_e_au_minus_e_du_or_by_err_rot_without_a_baseline() -> None:
+    s = servo()
+    cmd, state = s.step(obs(yaw_error=math.radians(0.5), e_au=900.0, e_du=880.0), in_stage(Stage.ALIGN_CAMERA))
+    e2 = F * math.tan(math.radians(0.5))
+    assert cmd.u3 == pytest.approx(-CFG.k2 * e2) and cmd.u1 == cmd.u2 == 0.0
+    assert state.error == pytest.approx(e2)
+    cmd, _ = s.step(obs(status="no_baseline", err_rot=-4.0), in_stage(Stage.ALIGN_CAMERA))
+    assert cmd.u3 == pytest.approx(-CFG.k2 * -4.0)
+
+
+@pytest.mark.parametrize("err_pix, forward", [(-0.5, True), (0.5, False)])  # small: ramp not binding
+def test_stage3_drives_forward_when_err_pix_is_negative(err_pix: float, forward: bool) -> None:
+    s = servo()
+    cmd, _ = s.step(obs(err_pix=err_pix, err_pix_max=9.0), in_stage(Stage.TRANSLATE))
+    assert cmd.u1 == pytest.approx(-CFG.k3 * err_pix) and (cmd.u1 > 0) == forward
+    assert cmd.u2 == 0.0 and cmd.u3 == 0.0
+    paper = servo(err_pix="max")  # the paper's max |u_a - u_d|, signed by the flow vote
+    cmd, _ = paper.step(obs(err_pix=err_pix, err_pix_max=0.7), in_stage(Stage.TRANSLATE))
+    assert cmd.u1 == pytest.approx(-CFG.k3 * math.copysign(0.7, err_pix))
+
+
+def test_stage3_returns_to_stage1_when_the_goal_leaves_the_heading_line() -> None:
+    s = servo(realign_threshold_px=10.0)
+    state = in_stage(Stage.TRANSLATE)
+    for k in range(3):
+        _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(4.0)), state)  # e_au 21 px
+    assert state.stage == Stage.ROTATE_ROBOT
+    assert servo().step(obs(err_pix=-20.0, bearing=math.radians(4.0)), in_stage(Stage.TRANSLATE))[1].stage == \
+        Stage.TRANSLATE  # off by default (the paper)
+
+
+def test_stage3_without_align_robot_ends_the_servo() -> None:
+    s = servo(align_robot=False)
+    state = in_stage(Stage.TRANSLATE)
+    for k in range(3):
+        _, state = s.step(obs(t=k * DT, err_pix=0.1), state)
+    assert state.stage == Stage.DONE and state.done
+
+
+def test_stage4_turns_the_robot_under_the_camera_and_the_pan_compensates() -> None:
+    s = servo()
+    phi = math.radians(5.0)
+    moving = Command(0.0, CFG.k5 * phi, 0.0)  # already turning: the ramp does not bind
+    cmd, _ = s.step(obs(phi=phi, err_rot=2.0), in_stage(Stage.ALIGN_ROBOT, leg=Leg.ROTATE, last_command=moving))
+    assert cmd.u2 == pytest.approx(CFG.k5 * phi)
+    # relative to the robot the pan runs at -k5 phi, the camera's world rate is -k4 Err_pix
+    assert cmd.u3 == pytest.approx(-CFG.k4 * 2.0 - cmd.u2)
+    assert cmd.u2 + cmd.u3 == pytest.approx(-CFG.k4 * 2.0)
+    state = in_stage(Stage.ALIGN_ROBOT, leg=Leg.ROTATE)
+    for k in range(3):
+        _, state = s.step(obs(t=k * DT, phi=math.radians(0.5), err_rot=0.5), state)
+    assert state.stage == Stage.DONE
+
+
+def test_unusable_views_stop_the_robot_and_three_in_a_row_are_lost() -> None:
+    s = servo()
+    moving = Command(0.25, 0.0, 0.0)
+    state = in_stage(Stage.TRANSLATE, last_command=moving)
+    cmd, state = s.step(obs(t=0.0, matches=5, status="too_few_matches"), state)
+    assert 0.0 <= cmd.u1 < moving.u1 and state.lost_ticks == 1  # braking at the base's limit
+    cmd, state = s.step(obs(t=DT, err_pix=-30.0), state)  # a good view again: count reset
+    assert state.lost_ticks == 0 and cmd.u1 > 0
+    last = cmd
+    for k in range(3):
+        cmd, state = s.step(obs(t=(2 + k) * DT, status="too_few_inliers", matches=40), state)
+        assert abs(cmd.u1) <= abs(last.u1) and cmd.u2 == 0.0  # never speeding up without a view
+        last = cmd
+    assert state.stage == Stage.LOST and state.failed_in == Stage.TRANSLATE and state.needs_recovery
+    assert cmd == STOP and "view lost" in state.reason
+    assert s.step(obs(t=1.0, err_pix=-30.0), state) == (STOP, state)  # terminal: stays
+
+
+def test_too_few_matches_for_the_servo_count_as_lost_even_when_the_geometry_is_ok() -> None:
+    s = servo(min_matches=30)
+    _, state = s.step(obs(matches=25), s.initial_state())
+    assert state.lost_ticks == 1
+
+
+def test_a_stage_that_takes_too_long_times_out() -> None:
+    s = servo(stage_timeout_s=1.0)
+    state = s.initial_state()
+    t = 0.0
+    while not state.stage.terminal:
+        cmd, state = s.step(obs(t=t, bearing=math.radians(30.0)), state)
+        t += DT
+    assert state.stage == Stage.TIMED_OUT and state.failed_in == Stage.ROTATE_ROBOT and cmd == STOP
+    assert t == pytest.approx(1.0 + 2 * DT, abs=DT)
+
+
+def test_step_is_pure() -> None:
+    s = servo()
+    o, st0 = obs(bearing=0.3, t=2.0), in_stage(Stage.ROTATE_ROBOT, last_command=Command(0.0, 0.2, -0.2))
+    a, b = s.step(o, st0), s.step(o, st0)
+    assert a == b and st0 == in_stage(Stage.ROTATE_ROBOT, last_command=Command(0.0, 0.2, -0.2))
+
+
+finite = st.floats(-1e4, 1e4, allow_nan=False)
+
+
+@settings(max_examples=300, deadline=None)
+@given(stage=st.sampled_from([Stage.ROTATE_ROBOT, Stage.ALIGN_CAMERA, Stage.TRANSLATE, Stage.ALIGN_ROBOT]),
+       leg=st.sampled_from([Leg.ADVANCE, Leg.ROTATE, Leg.RETURN]), phi=st.floats(-1.6, 1.6),
+       bearing=st.floats(-3.2, 3.2), yaw=st.floats(-1.5, 1.5), err=finite, rot=finite,
+       last=st.tuples(st.floats(-0.3, 0.3), st.floats(-1.0, 1.0), st.floats(-2.0, 2.0)))
+def test_commands_respect_every_limit(stage: Stage, leg: Leg, phi: float, bearing: float, yaw: float, err: float,
+                                      rot: float, last: tuple[float, float, float]) -> None:
+    robot = dataclasses.replace(ROBOT, offset_x_m=0.08)
+    s = FourStageServo(CFG, robot)
+    state = in_stage(stage, leg=leg if stage == Stage.ALIGN_ROBOT else None, last_command=Command(*last),
+                     advance_m=0.1)
+    cmd, _ = s.step(obs(phi=phi, bearing=bearing, yaw_error=yaw, err_pix=err, err_pix_max=abs(err), err_rot=rot),
+                    state)
+    assert abs(cmd.u1) <= robot.max_speed_m_s + 1e-12
+    assert abs(cmd.u2) <= robot.max_turn_rate_rad_s + 1e-12
+    assert abs(cmd.u3) <= robot.pan_speed_rad_s + 1e-12
+    assert abs(cmd.u1 - last[0]) <= robot.max_accel_m_s2 * DT + 1e-12
+    assert abs(cmd.u2 - last[1]) <= robot.max_turn_accel_rad_s2 * DT + 1e-12
+    nxt = phi + cmd.u3 * DT
+    assert nxt <= max(phi, robot.pan_max_rad) + 1e-9 and nxt >= min(phi, robot.pan_min_rad) - 1e-9
+
+
+@pytest.mark.parametrize("offset", [(0.08, 0.0), (0.05, -0.03), (-0.06, 0.04)])
+@pytest.mark.parametrize("phi_deg", [40.0, -75.0])
+def test_offset_mount_stage4_puts_the_camera_back_on_the_goal(offset: tuple[float, float], phi_deg: float) -> None:
+    """ADVANCE (dead-reckoned), ROTATE, RETURN (visual) on the exact unicycle: the pan axis ends on the goal.
+
+    The sensor is a consistent toy: Err_pix proportional to the camera's signed distance to the
+    goal along the heading (negative = ahead), err_rot to the camera's yaw error.
+    """
+    robot = dataclasses.replace(ROBOT, offset_x_m=offset[0], offset_y_m=offset[1])
+    s = FourStageServo(CFG, robot)
+    phi = math.radians(phi_deg)
+    yaw = 0.3
+    goal = (1.0, 2.0)
+    # the end of stage 3: camera on the goal with the desired yaw, robot heading yaw - phi
+    theta = yaw - phi
+    c, sn = math.cos(theta), math.sin(theta)
+    x = goal[0] - (c * offset[0] - sn * offset[1])
+    y = goal[1] - (sn * offset[0] + c * offset[1])
+    robot_state = UnicycleState(x, y, theta, phi)
+    state = in_stage(Stage.TRANSLATE)
+    applied = STOP
+    legs = []
+    for k in range(600):
+        cam = camera_pose(robot_state, robot)
+        ahead = (goal[0] - cam.x) * math.cos(robot_state.theta) + (goal[1] - cam.y) * math.sin(robot_state.theta)
+        o = obs(t=k * DT, phi=robot_state.phi, err_pix=-100.0 * ahead, err_rot=F * math.tan(cam.yaw - yaw))
+        cmd, state = s.step(o, state)
+        legs.append(state.leg)
+        applied = cmd  # the servo already ramps like the base
+        robot_state = integrate(robot_state, applied, DT, robot)
+        if state.stage.terminal:
+            break
+    assert state.stage == Stage.DONE
+    assert [leg for i, leg in enumerate(legs) if leg is not None and (i == 0 or legs[i - 1] != leg)] == \
+        [Leg.ADVANCE, Leg.ROTATE, Leg.RETURN]
+    cam = camera_pose(robot_state, robot)
+    assert math.hypot(cam.x - goal[0], cam.y - goal[1]) < 0.004  # 0.5 px at 100 px/m, settled
+    assert abs(cam.yaw - yaw) < math.radians(0.3) and abs(robot_state.phi) < math.radians(CFG.phi_threshold_deg)
+
+
+def test_config_defaults_build_a_servo() -> None:
+    s = FourStageServo(ControlConfig(), UnicycleParams())
+    assert s.initial_state().stage == Stage.ROTATE_ROBOT and not s.initial_state().stage.terminal
+
+
+def test_stage3_removes_the_yaw_left_over_from_stage2_averaged_over_the_stage() -> None:
+    """A 1 degree yaw error poses as 5 px of translation for a sideways motion; the servo takes it out."""
+    s = servo()
+    yaw = math.radians(1.0)
+    slope = -F  # d Err_pix / d yaw for a sideways motion: every point shifts by -f per radian
+    raw = yaw * slope  # what the yaw alone makes of Err_pix at the goal (the actual view shifted)
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw_mean=yaw, yaw_count=1)
+    means = []
+    for k in range(3):  # noisy calibrated yaws around the true one, then the baseline vanishes
+        good = k < 2
+        o = obs(t=k * DT, status="ok" if good else "no_baseline", err_pix=raw, err_pix0=raw, err_pix_per_yaw=slope,
+                yaw_R=yaw + (0.0005 if k % 2 else -0.0005) if good else 0.0)
+        cmd, state = s.step(o, state)
+        means.append((state.yaw_mean, state.yaw_count))
+        assert abs(cmd.u1) < 0.005  # at the goal: (almost) no motion, although err_pix0 says -5 px
+    assert means[1] == (pytest.approx(yaw, abs=1e-4), 3)  # two calibrated samples averaged in
+    assert state.stage == Stage.ALIGN_ROBOT  # the no_baseline tick used the held average
