@@ -15,7 +15,8 @@ and query frames between them, half of them from a second camera with other intr
   excluding SIFT (p50/p95), the match recall of the index vs exact search, memory per feature
   (index + appearance lists), the share of query frames localized at a correct vertex.
 * ``rules``: the paper's DB rule vs the place rule at the same DB sizes: share of query
-  features that pass the ratio test, share of frames verified, DB features per landmark.
+  features that pass the ratio test, share of frames verified (also for low-texture views of
+  only ``SPARSE_FEATURES`` features), DB features per keyframe.
 * ``ann_threshold``: exact vs HNSW search time for one frame's queries at small DB sizes.
 """
 
@@ -49,6 +50,8 @@ CAM_OTHER = CameraModel(260.0, 262.0, 158.0, 124.0, tilt_rad=math.radians(10.0),
 FLANN_KDTREE = 1
 #: query frames timed with exact search at a checkpoint (it takes seconds per frame at 1M)
 EXACT_QUERIES = 10
+#: features kept of each query frame for the low-texture variant of the DB-rule comparison
+SPARSE_FEATURES = 80
 
 
 @dataclass(frozen=True)
@@ -254,7 +257,15 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
             out["scaling"].append(row)
         progress(f"scaling {r.rule}: {row}")
     passed_share = float(np.mean(passed))
+    sparse_pass, sparse_ok = [], 0
+    for q, zq in queries:  # a low-texture view: SPARSE_FEATURES of the frame's features
+        keep = np.sort(rng.choice(len(q), min(len(q), SPARSE_FEATURES), replace=False))
+        res = mapper.localize(Query(q.features.subset(keep), q.canonical[keep], q.camera))
+        sparse_pass.append(res.matched / max(1, res.n_features))
+        sparse_ok += bool(res.ok and res.vertex is not None and abs(r.vertex_z[res.vertex] - zq) <= settings.spacing)
     rule_row = {**base, "passing_share": round(passed_share, 3), "verified_share": round(verified / len(timed), 3),
+                "sparse_passing_share": round(float(np.mean(sparse_pass)), 3),
+                "sparse_verified_share": round(sparse_ok / len(queries), 3),
                 "features_per_keyframe": round(n / mapper.n_vertices, 1), "insert_ms_per_keyframe": round(ins_ms, 2)}
     out["rules"].append(rule_row)
     progress(f"rules: {rule_row}")
@@ -353,6 +364,7 @@ def plot(doc: dict[str, Any], path: str) -> None:
         fx = [r["features"] for r in rows]
         c.plot(fx, [r["passing_share"] for r in rows], "o-", label=f"{rule}: features pass")
         c.plot(fx, [r["verified_share"] for r in rows], "s--", label=f"{rule}: frames verified")
+        c.plot(fx, [r["sparse_verified_share"] for r in rows], "d:", label=f"{rule}: low-texture frames verified")
     c.set(xscale="log", ylim=(0, 1.05), xlabel="DB features", title="DB rule")
     c.legend()
     fig.tight_layout()

@@ -51,6 +51,8 @@ def _run(args: argparse.Namespace) -> int:
             r["verified_share"]) for r in doc["scaling"]],
           ["features", "index", "p50 ms", "p95 ms", "recall", "bytes/feature", "verified"])
     print()
-    table([(r["rule"], r["features"], r["passing_share"], r["verified_share"], r["features_per_keyframe"])
-           for r in doc["rules"]], ["rule", "features", "features pass", "frames verified", "features/keyframe"])
+    table([(r["rule"], r["features"], r["passing_share"], r["verified_share"], r["sparse_passing_share"],
+            r["sparse_verified_share"], r["features_per_keyframe"]) for r in doc["rules"]],
+          ["rule", "features", "features pass", "frames verified", "sparse: pass", "sparse: verified",
+           "features/keyframe"])
     return 0
