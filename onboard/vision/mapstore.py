@@ -3,7 +3,9 @@
 Tables: ``meta`` (schema version, feature settings, creating robot and camera), ``vertices``
 (source, robot, camera model, the contiguous range of its appearances, a small JPEG thumbnail),
 ``features`` (descriptor BLOB of 128 uint8), ``appearances`` (feature, vertex, pixel x/y, canonical
-zero-tilt normalized x/y, scale, orientation), ``edges`` (a < b, inliers).
+zero-tilt normalized x/y, scale, orientation), ``edges`` (a < b, inliers). ``index_cache`` is
+not map data: the serialized HNSW graph written on a clean close, so opening a 1M-feature map
+does not rebuild it (minutes); a missing, stale or damaged cache only costs that rebuild.
 
 Crash safety: each keyframe (vertex + its new features + appearances + edges) is written by
 :meth:`MapStore.write_vertex` in ONE transaction with ``synchronous=FULL``, so killing the process
