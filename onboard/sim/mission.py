@@ -11,6 +11,7 @@ camera that took the goal image.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import math
 import multiprocessing
@@ -18,7 +19,7 @@ import re
 import shutil
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -331,8 +332,15 @@ def run_campaign(n: int, seed: int, *, jobs: int = 1, route_length_m: float | No
                 for kind in sorted({m for m, _, _ in plan})}
         tasks = [(maps[m], nav, s) for m, nav, s in plan]
         missions: list[MissionResult] = []
-        with multiprocessing.get_context("fork").Pool(max(1, jobs)) as pool:
-            for k, m in enumerate(pool.imap(_campaign_mission, tasks)):
+        # spawn, not fork: a forked child inherits locks held by this process's threads (BLAS, faiss)
+        with contextlib.ExitStack() as stack:
+            results: Iterator[MissionResult]
+            if jobs > 1:
+                pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(jobs))
+                results = pool.imap(_campaign_mission, tasks)
+            else:
+                results = map(_campaign_mission, tasks)
+            for k, m in enumerate(results):
                 missions.append(m)
                 if progress:
                     progress(f"[{k + 1}/{n}] {m.mapper}->{m.navigator} seed {m.seed}: "
