@@ -94,7 +94,8 @@ def _run(args: argparse.Namespace) -> int:
         traced = run_trial(make_scenario(rng, cfg, **kw), cfg, rng, noise_px=args.noise_px,
                            outliers=args.outliers, keep_trace=True)
         plot_trial(traced, args.plot)
-        doc["plot"] = args.plot
+        doc["plot"] = {"file": args.plot, "trial": 0, "steps": traced.steps,
+                       "position_error_m": traced.position_error_m, "heading_error_deg": traced.heading_error_deg}
     if args.json:
         emit_json(doc)
     else:
@@ -111,4 +112,4 @@ def _print(doc: dict) -> None:  # type: ignore[type-arg]
     if doc["failures"]:
         print("failures: " + ", ".join(f"{k} {v}" for k, v in doc["failures"].items()))
     if "plot" in doc:
-        print(f"plot: {doc['plot']}")
+        print(f"plot: {doc['plot']['file']} (trial 0)")

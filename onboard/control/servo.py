@@ -188,8 +188,10 @@ class FourStageServo:
             cmd, st = self._translate(obs, st)
         else:
             cmd, st = self._align_robot(obs, st)
-        cmd = self._output(state.last_command, cmd, compensate, obs.phi)
-        return cmd, replace(st, last_command=cmd)
+        out = self._output(state.last_command, cmd, compensate, obs.phi)
+        if st.realigning and abs(out.u3 - (cmd.u3 - out.u2)) > 1e-9:
+            st = replace(st, realigning=False)  # the pan hit its limit: the camera turned, redo stage 2
+        return out, replace(st, last_command=out)
 
     def _output(self, last: Command, cmd: Command, compensate: bool, phi: float) -> Command:
         """Saturate, ramp (u1, u2) as the base will, and with ``compensate`` let the pan cancel the turn.
@@ -270,9 +272,11 @@ class FourStageServo:
         st = replace(st, error=err)
         cmd = Command(-self.cfg.k3 * st.error, 0.0, 0.0)
         if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined:
-            line = -obs.fx * math.tan(clamp(math.atan(math.tan(obs.bearing)), -MAX_BEARING, MAX_BEARING))
+            turn = math.atan(math.tan(obs.bearing))  # what stage 1 would turn; the held pan turns back
+            line = -obs.fx * math.tan(clamp(turn, -MAX_BEARING, MAX_BEARING))
             h, hv = self._ema(st.heading_mean, st.heading_var, line)
             off = abs(h) > max(self.cfg.realign_threshold_px, NOISE_SIGMAS * self._noise(hv))
+            off = off and self.robot.pan_min_rad <= obs.phi - turn <= self.robot.pan_max_rad
             count = st.realign_ticks + 1 if off else 0
             if count >= self.cfg.settle_ticks:
                 return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True,

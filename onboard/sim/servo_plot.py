@@ -36,31 +36,32 @@ def plot_trial(result: TrialResult, path: str | Path, title: str = "") -> None:
     # stage of each tick = the stage the servo was in when it computed the command
     ran = np.array([int(tr[i - 1].stage) if i else 1 for i in range(len(tr))])
 
-    def col(get: str) -> np.ndarray:
+    def col(get: str) -> np.ndarray:  # an observation field over the run, NaN where undefined
         vals = np.array([getattr(k.obs, get) for k in tr], dtype=float)
         vals[~np.isfinite(vals)] = np.nan
         return vals
 
-    e_au, e_du = col("e_au"), col("e_du")
     f = tr[0].obs.fx
     cap = f * math.tan(math.radians(80.0))  # epipoles near infinity would flatten everything else
+    line = np.clip(-f * np.tan(np.arctan(np.tan(col("bearing")))), -cap, cap)  # e_au of the heading line
+    servo = np.array([k.error for k in tr], dtype=float)  # the servo's own (filtered) stage error
     series = [
-        ("stage 1: e_au (px)", np.clip(e_au, -cap, cap), 1),
-        ("stage 2: e_au - e_du (px)", np.clip(e_au - e_du, -cap, cap), 2),
-        ("stage 3: Err_pix (px)", col("err_pix"), 3),
-        ("stage 4: phi (deg)", np.degrees([k.state.phi for k in tr]), 4),
-        ("translational error (m)", np.array([k.position_error_m for k in tr]), 0),
-        ("angular error (deg)", np.array([k.heading_error_deg for k in tr]), 0),
+        ("stage 1: e_au, heading frame (px)", line, servo, 1),
+        ("stage 2: e_au - e_du, f tan(yaw error) (px)", np.clip(f * np.tan(col("yaw_error")), -cap, cap), servo, 2),
+        ("stage 3: Err_pix (px)", col("err_pix"), servo, 3),
+        ("stage 4: phi (deg)", np.degrees([k.state.phi for k in tr]), np.degrees([k.state.phi for k in tr]), 4),
+        ("translational error to the target (m)", np.array([k.position_error_m for k in tr]), None, 0),
+        ("angular error to the target (deg)", np.array([k.heading_error_deg for k in tr]), None, 0),
     ]
     changes = [t[i] for i in range(1, len(tr)) if ran[i] != ran[i - 1]]
     fig = plt.figure(figsize=(15, 7.5))
     grid = fig.add_gridspec(2, 4)
-    for n, (label, y, own) in enumerate(series):
+    for n, (label, y, used, own) in enumerate(series):
         ax = fig.add_subplot(grid[n // 3, n % 3])
-        ax.plot(t, y, color="0.6", lw=0.8)
-        if own:
+        ax.plot(t, y, color="0.6", lw=0.8, label="observed" if own else None)
+        if own and used is not None:
             m = ran == own
-            ax.plot(t[m], y[m], ".", ms=2.5, color=STAGE_COLOURS[own], label=f"during stage {own}")
+            ax.plot(t[m], used[m], ".", ms=2.5, color=STAGE_COLOURS[own], label=f"servo, stage {own}")
             ax.legend(loc="best", fontsize=7)
         for c in changes:
             ax.axvline(c, ls=":", color="k", lw=0.8)
@@ -91,14 +92,17 @@ def _draw_path(ax: Axes, result: TrialResult, ran: np.ndarray) -> None:
         if m.any():
             ax.plot(cx[m], cy[m], ".", ms=3, color=colour, label=f"camera, stage {s}")
     d = sc.desired_pose
-    for pose, colour, name in ((cams[0], "k", "start"), (d, "m", "desired camera")):
-        ax.arrow(pose.x, pose.y, 0.4 * math.cos(pose.yaw), 0.4 * math.sin(pose.yaw), width=0.02,
-                 color=colour, label=name)
+    end = tr[-1].state
+    arrows = ((cams[0].x, cams[0].y, cams[0].yaw, "k", "start camera"), (d.x, d.y, d.yaw, "m", "desired camera"),
+              (end.x, end.y, end.theta, "tab:red", "final robot heading"))
+    for x, y, yaw, colour, name in arrows:
+        ax.arrow(x, y, 0.4 * math.cos(yaw), 0.4 * math.sin(yaw), width=0.02, color=colour, label=name)
     ax.set_aspect("equal")
-    pad = 1.0
-    xs, ys = np.concatenate((cx, [d.x])), np.concatenate((cy, [d.y]))
-    ax.set_xlim(xs.min() - pad, xs.max() + pad)
-    ax.set_ylim(ys.min() - pad, ys.max() + pad)
+    near = np.hypot(sc.points[:, 0] - d.x, sc.points[:, 1] - d.y) < 6.0
+    xs = np.concatenate((cx, [d.x], sc.points[near, 0]))
+    ys = np.concatenate((cy, [d.y], sc.points[near, 1]))
+    ax.set_xlim(xs.min() - 0.5, xs.max() + 0.5)
+    ax.set_ylim(ys.min() - 0.5, ys.max() + 0.5)
     ax.set_title("top-down path (m)", fontsize=9)
     ax.legend(loc="best", fontsize=7)
     ax.grid(alpha=0.3)

@@ -21,7 +21,11 @@ def test_json_document_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[st
         assert set(doc[key]) >= {"median", "p95"} and doc[key]["median"] >= 0.0
     assert doc["position_error_m"]["median"] < 0.05 and doc["heading_error_deg"]["median"] < 2.0
     assert doc["steps"]["median"] > 10 and doc["failures"] == {}
-    assert doc["settings"]["tilt_deg"] == 30.0 and doc["plot"] == str(out)
+    assert doc["settings"]["tilt_deg"] == 30.0 and doc["plot"]["file"] == str(out)
+    # the plotted run is trial 0 again, from its seed: the same run to the last bit
+    assert doc["plot"]["steps"] == doc["steps"]["median"]
+    assert doc["plot"]["position_error_m"] == doc["position_error_m"]["median"]
+    assert doc["plot"]["heading_error_deg"] == doc["heading_error_deg"]["median"]
     assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and out.stat().st_size > 20_000
 
 

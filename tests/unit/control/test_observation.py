@@ -127,3 +127,18 @@ def test_nan_rows_are_dropped_before_the_estimate() -> None:
     xa[:7] = np.nan
     obs = observe(xa, xb, ACTUAL, 0.0, 0.0, PARAMS)
     assert obs.status == "ok" and obs.matches == len(xa) - 7
+
+
+@pytest.mark.parametrize("phi_deg", [0.0, 80.0])  # along the optical axis, and sideways
+def test_err_pix_does_not_mistake_a_leftover_yaw_for_a_translation(phi_deg: float) -> None:
+    phi, yaw = math.radians(phi_deg), 0.2
+    heading = yaw - phi
+    desired = CameraPose(0.0, 0.0, 0.6, yaw, 0.0)
+    at = CameraPose(-0.3 * math.cos(heading), -0.3 * math.sin(heading), 0.3, yaw, 0.0)
+    aligned = _observe(at, desired, phi)
+    turned = _observe(replace(at, yaw=yaw + math.radians(1.5)), desired, phi + math.radians(1.5))  # pan moved
+    assert turned.yaw_R == pytest.approx(math.radians(1.5), abs=1e-4)
+    assert turned.err_pix == pytest.approx(aligned.err_pix, rel=0.05)
+    # the raw vote is off by the yaw, and the first-order slope takes it back out
+    assert abs(turned.err_pix0 - aligned.err_pix0) > 1.0
+    assert turned.err_pix0 - turned.yaw_R * turned.err_pix_per_yaw == pytest.approx(aligned.err_pix, rel=0.05)

@@ -17,7 +17,7 @@ from onboard.control.unicycle import STOP, Command, UnicycleParams, UnicycleStat
 F = 300.0
 CFG = config_from_dict({"control": {"k1": 0.004, "k2": 0.005, "k3": 0.04, "k4": 0.006, "k5": 0.8,
                                     "settle_ticks": 3, "lost_ticks": 3, "stage_timeout_s": 10.0,
-                                    "err_pix_threshold_px": 0.5}}).control
+                                    "err_pix_threshold_px": 0.5, "filter_alpha": 1.0}}).control
 ROBOT = UnicycleParams()
 DT = 1.0 / CFG.loop_hz
 
@@ -271,3 +271,41 @@ def test_stage3_removes_the_yaw_left_over_from_stage2_averaged_over_the_stage() 
         assert abs(cmd.u1) < 0.005  # at the goal: (almost) no motion, although err_pix0 says -5 px
     assert means[1] == (pytest.approx(yaw, abs=1e-4), 3)  # two calibrated samples averaged in
     assert state.stage == Stage.ALIGN_ROBOT  # the no_baseline tick used the held average
+
+
+def test_a_realign_skips_stage2_and_resumes_stage3_with_its_yaw_estimate() -> None:
+    s = servo(realign_threshold_px=10.0, filter_alpha=1.0)
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw_mean=0.01, yaw_count=7)
+    for k in range(3):  # the goal drifts off the heading line: e_au 21 px
+        _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(4.0), phi=0.3), state)
+    assert state.stage == Stage.ROTATE_ROBOT and state.realigning and state.yaw_count == 7
+    for k in range(3, 6):  # aligned again: the camera held its view, so stage 2 is skipped
+        _, state = s.step(obs(t=k * DT, bearing=math.radians(0.1), phi=0.3), state)
+    assert state.stage == Stage.TRANSLATE and not state.realigning
+    assert (state.yaw_mean, state.yaw_count) == (0.01, 7)
+
+
+def test_no_realign_when_the_turn_would_drive_the_pan_past_its_end_stop() -> None:
+    s = servo(realign_threshold_px=10.0)
+    state = in_stage(Stage.TRANSLATE)
+    for k in range(5):  # turning right by 4 deg would need phi = 91 deg with the camera held
+        _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(-4.0), phi=math.radians(87.0)), state)
+    assert state.stage == Stage.TRANSLATE
+
+
+def test_noisy_epipoles_settle_once_the_error_is_within_their_noise() -> None:
+    """Stage 1 with a bearing jittering +-3 deg around 0.5 deg: strict 4 px (0.76 deg) would wait for luck."""
+    s = servo(filter_alpha=0.3)
+    state = s.initial_state()
+    k = 0
+    while state.stage == Stage.ROTATE_ROBOT and k < 100:
+        jitter = math.radians(3.0) * (1 if k % 2 else -1)
+        _, state = s.step(obs(t=k * DT, bearing=math.radians(0.5) + jitter, phi=0.0), state)
+        k += 1
+    assert state.stage == Stage.ALIGN_CAMERA and k < 30
+    strict = servo(filter_alpha=1.0)  # no filter, no noise estimate: the raw jitter never settles
+    state = strict.initial_state()
+    for k in range(100):
+        jitter = math.radians(3.0) * (1 if k % 2 else -1)
+        _, state = strict.step(obs(t=k * DT, bearing=math.radians(0.5) + jitter, phi=0.0), state)
+    assert state.stage == Stage.ROTATE_ROBOT
