@@ -457,7 +457,11 @@ class NavigationMode:
         self.last_obs = obs
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
-        reached = self.state.done or (not target.final and self.state.stage == Stage.ALIGN_ROBOT)
+        # an intermediate waypoint only has to be passed close by: stage 3 within waypoint_err_pix_px
+        # (the goal gets the full err_pix_threshold_px and stage 4)
+        passed = (self.state.stage == Stage.TRANSLATE and self.state.ticks_in_stage > 1
+                  and abs(self.state.error) < self.control.waypoint_err_pix_px)
+        reached = self.state.done or (not target.final and (passed or self.state.stage == Stage.ALIGN_ROBOT))
         if reached:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1

@@ -167,6 +167,8 @@ class ControlConfig:
     e_au_threshold_px: float = spec(4.0, lo=0.01, hi=500.0)
     e_diff_threshold_px: float = spec(3.0, lo=0.01, hi=500.0, doc="e_au - e_du (stage 2) and err_rot (stage 4)")
     err_pix_threshold_px: float = spec(0.5, lo=0.01, hi=500.0)
+    waypoint_err_pix_px: float = spec(6.0, lo=0.01, hi=500.0,
+                                      doc="intermediate waypoint reached: stage 3 |Err_pix| below this")
     phi_threshold_deg: float = spec(1.0, lo=0.01, hi=90.0)
     settle_ticks: int = spec(3, lo=1, hi=1000, doc="a stage ends when its error stays below threshold this long")
     stage_timeout_s: float = spec(30.0, lo=0.1, hi=3600.0)

@@ -47,7 +47,7 @@ MAPPING_SPEED = 0.25
 MAPPING_HZ = 5.0
 #: simulated time limits
 MAPPING_MAX_S = 400.0
-NAVIGATION_MAX_S = 300.0
+NAVIGATION_MAX_S = 600.0
 #: spacing of World.loop_route's points (m)
 ROUTE_SPACING_M = 0.5
 
