@@ -248,6 +248,7 @@ class Phase(Enum):
     LOCALIZE = "localize"
     FOLLOW = "follow"
     SWEEP = "sweep"
+    TURN = "turn"
     DONE = "done"
     FAILED = "failed"
 
@@ -301,6 +302,11 @@ class NavigationMode:
     SWEEP_TOLERANCE = math.radians(2.0)
     #: frames to wait at a sweep angle before judging it (motion blur, servo settling)
     SWEEP_SETTLE_TICKS = 2
+    #: global localization: when a whole camera sweep finds nothing, turn the robot this much and sweep
+    #: again, up to TURNS times (a pan servo cannot look behind the robot)
+    TURN_RAD = math.pi / 2
+    TURNS = 3
+    TURN_RATE_RAD_S = 0.5
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
                  goal_label: str = "goal", max_replans: int = 3) -> None:
@@ -324,6 +330,8 @@ class NavigationMode:
         self.vertex: int | None = None
         self.outcome = NavigationOutcome()
         self.last_obs: ServoObservation | None = None
+        self.turns = 0
+        self.turn_from = 0.0
 
     # set-up ------------------------------------------------------------------------------------
 
@@ -387,9 +395,12 @@ class NavigationMode:
         elif self.phase == Phase.FOLLOW:
             with tick.stage("control"):
                 cmd, event, matches = self._follow(view, phi, tick)
+        elif self.phase == Phase.TURN:
+            cmd, event = self._turn()
+        moving = self.phase in (Phase.FOLLOW, Phase.TURN)
         with tick.stage("command"):
-            hazard = drive(robot, cmd.u1, cmd.u2) if self.phase == Phase.FOLLOW else None
-            if self.phase != Phase.FOLLOW:
+            hazard = drive(robot, cmd.u1, cmd.u2) if moving else None
+            if not moving:
                 robot.base.stop()
             if hazard is not None:
                 self._finish(False, "bumped")
@@ -406,11 +417,12 @@ class NavigationMode:
     # phases --------------------------------------------------------------------------------------
 
     def _localize(self, view: View, phi: float) -> str | None:
-        """Global localization (paper IV-B), sweeping the camera until a vertex verifies."""
+        """Global localization (paper IV-B): sweep the camera, then turn the robot, until a vertex verifies."""
         res = self.mapper.localize(view.query)
         if res.ok and res.vertex is not None:
             self.vertex = res.vertex
             self.sweep = None
+            self.turns = 0
             self.robot.pan.set_target(phi)
             try:
                 self._plan_from(res.vertex)
@@ -422,9 +434,25 @@ class NavigationMode:
         if self.sweep is None:
             self.sweep = Sweep.around(self.robot.pan, 0.0)
         if self._sweep_advance(phi):
-            self._finish(False, f"lost: no place in the map verifies from here ({res.status})")
-            return "lost"
+            self.sweep = None
+            if self.turns >= self.TURNS:
+                self._finish(False, f"lost: no place in the map verifies from here ({res.status})")
+                return "lost"
+            self.turns += 1
+            self.turn_from = self.robot.base.odometry().theta
+            self.robot.pan.set_target(0.0)
+            self.phase = Phase.TURN
+            return "turn"
         return None
+
+    def _turn(self) -> tuple[Command, str | None]:
+        """Turn in place by TURN_RAD (odometry), then look again."""
+        theta = self.robot.base.odometry().theta
+        turned = abs(math.atan2(math.sin(theta - self.turn_from), math.cos(theta - self.turn_from)))
+        if turned >= self.TURN_RAD:
+            self.phase = Phase.LOCALIZE
+            return Command(0.0, 0.0, 0.0), "look"
+        return Command(0.0, self.TURN_RATE_RAD_S, 0.0), None
 
     def _sweep_advance(self, phi: float) -> bool:
         """Move the sweep on when the current angle was judged; True when it is exhausted."""
