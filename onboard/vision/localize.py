@@ -18,7 +18,6 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
-import cv2
 import numpy as np
 from numpy.typing import NDArray
 
@@ -70,9 +69,15 @@ class Verification:
     query_index: IntArray  # rows of the query's features
     feature: IntArray  # DB feature ids
     vertex_xy: FloatArray  # canonical coordinates of the vertex's appearances
-    inliers: int
-    inlier_mask: NDArray[np.bool_]
     min_inliers: int
+
+    @property
+    def inliers(self) -> int:
+        return self.two_view.inliers
+
+    @property
+    def inlier_mask(self) -> NDArray[np.bool_]:
+        return self.two_view.inlier_mask
 
     @property
     def accepted(self) -> bool:
@@ -168,12 +173,8 @@ class Localizer:
         xb = self.db.appearance_xy(ev.votes.appearance[sel])
         focal_b = self.focal_of(vertex)
         tv = estimate_essential(xa, xb, self.params, ev.query.focal, focal_b, refine=False)
-        inliers, mask = tv.inliers, tv.inlier_mask
-        if tv.status == "no_baseline":  # same place: count the matches explained by the rotation alone
-            mask = rotation_inliers(xa, xb, self.params.threshold_px, float(np.sqrt(ev.query.focal * focal_b)))
-            inliers = int(mask.sum())
-        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb, inliers, mask,
-                           self.params.min_inliers)
+        # no_baseline (the same place seen again): estimate_essential counts the rotation's inliers
+        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb, self.params.min_inliers)
         ev.verified[vertex] = ver
         return ver
 
@@ -233,15 +234,3 @@ def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, in
                           query_xy=ev.query.canonical[best.query_index], vertex_xy=best.vertex_xy,
                           **common)  # type: ignore[arg-type]
 
-
-def rotation_inliers(xa: FloatArray, xb: FloatArray, threshold_px: float, focal: float) -> NDArray[np.bool_]:
-    """Matches consistent with x_b ~ H x_a (a rotation, or a view of a plane), by RANSAC.
-
-    Used when the baseline vanishes (the same place seen again): E is then undefined and its
-    cheirality test rejects every point, but the views are the same place and a homography in
-    canonical coordinates (H = R for a pure rotation) counts the supporting matches.
-    """
-    if len(xa) < 4:
-        return np.zeros(len(xa), bool)
-    _, mask = cv2.findHomography(xa, xb, cv2.RANSAC, 2.0 * threshold_px / focal)
-    return mask.ravel().astype(bool) if mask is not None else np.zeros(len(xa), bool)
