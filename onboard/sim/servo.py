@@ -63,6 +63,8 @@ START_DISTANCE_M = (0.5, 2.5)
 POINT_DEPTH_M = (1.5, 8.0)
 POINT_HEIGHT_M = (0.0, 3.0)
 MAX_SCENE_ATTEMPTS = 200
+#: failed trials listed by index in the summary (the rest are only counted)
+MAX_LISTED_FAILURES = 50
 
 
 @dataclass(frozen=True)
@@ -279,7 +281,8 @@ def run_trials(n: int, seed: int, cfg: Config, *, tilt_deg: float | None = None,
 
 
 def summarize(results: list[TrialResult]) -> dict[str, object]:
-    """The ``sim servo --json`` document: success rate, error medians/p95, steps, failures by reason."""
+    """The ``sim servo --json`` document: success rate, error medians/p95, steps, failures by reason
+    and the first failed trials by index (trial i is reproduced by the stream (seed, i))."""
     pos = np.array([r.position_error_m for r in results])
     head = np.array([r.heading_error_deg for r in results])
     steps = np.array([r.steps for r in results])
@@ -296,4 +299,7 @@ def summarize(results: list[TrialResult]) -> dict[str, object]:
         "heading_error_deg": stats(head),
         "steps": {"median": float(np.median(steps)), "p95": float(np.percentile(steps, 95))},
         "failures": dict(sorted(failures.items())),
+        "failed_trials": [{"trial": i, "reason": r.failure, "position_error_m": r.position_error_m,
+                           "heading_error_deg": r.heading_error_deg} for i, r in enumerate(results)
+                          if r.failure is not None][:MAX_LISTED_FAILURES],
     }
