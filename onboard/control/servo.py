@@ -243,7 +243,7 @@ class FourStageServo:
         # only the pan moves: yaw_error - phi is constant, the filter on it adds no lag
         raw = obs.yaw_error if obs.baseline_defined else math.atan(obs.err_rot / obs.fx)
         mean, var = self._ema(st.mean, st.var, raw - obs.phi, math.pi / 2)
-        yaw = mean + obs.phi
+        yaw = math.remainder(mean + obs.phi, math.pi)  # the yaw error, modulo pi like the epipoles
         e_diff = obs.fx * math.tan(yaw)
         below = abs(yaw) < max(math.atan(self.cfg.e_diff_threshold_px / obs.fx), NOISE_SIGMAS * self._noise(var))
         st = self._settle(replace(st, mean=mean, var=var, error=e_diff), below, Stage.TRANSLATE)

@@ -309,3 +309,13 @@ def test_noisy_epipoles_settle_once_the_error_is_within_their_noise() -> None:
         jitter = math.radians(3.0) * (1 if k % 2 else -1)
         _, state = strict.step(obs(t=k * DT, bearing=math.radians(0.5) + jitter, phi=0.0), state)
     assert state.stage == Stage.ROTATE_ROBOT
+
+
+def test_stage2_settles_with_the_pan_near_its_end_stop() -> None:
+    """yaw_error - phi passes -pi/2 there: the filtered quantity wraps, the yaw error must not."""
+    s = servo(filter_alpha=0.3)
+    state = in_stage(Stage.ALIGN_CAMERA)
+    for k in range(4):
+        _, state = s.step(obs(t=k * DT, phi=math.pi / 2, yaw_error=math.radians(-0.5)), state)
+    assert state.stage == Stage.TRANSLATE
+    assert state.yaw_mean == pytest.approx(math.radians(-0.5))
