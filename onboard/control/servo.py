@@ -8,9 +8,11 @@ comes from ``obs.t``. The stages, with the paper's laws and the error signals of
 1. ROTATE_ROBOT, ``U = [0, -k1 e_au, 0]``: turn until the desired camera lies on the robot's
    heading line. ``e_au = -f tan(bearing)`` is the actual epipole in the frame of the heading
    (the paper's e_au when the camera looks ahead, ``phi = 0``). The epipole fixes the line, not
-   the side: we pick the side (goal ahead and drive forward, or behind and drive backward) that
-   leaves the final pan smallest, so stage 2 always fits a +-90 degree servo (the calibrated
-   baseline direction, ``TwoView.baseline_in_a``, resolves front from back). If that side is
+   the side, and the heading may take either end of it: we take the end that leaves the final
+   pan smallest, so stage 2 always fits a +-90 degree servo; stage 3 then drives forward or
+   backward, as its Err_pix says (the calibrated baseline ``TwoView.baseline_in_a`` does say on
+   which side the goal is, but its sign flipped on 1.2 % of the noisy frames of 40 runs, nearly
+   all within 30 cm of the goal, while the line and the disparity vote do not). If that end is
    more than 90 degrees away the epipole is taken at infinity (a full-rate turn). With
    ``control.hold_camera_stage1`` (default) the pan counter-rotates (``u3 = -u2``) so the camera
    keeps its view while the robot turns; the paper lets it turn with the robot, which loses the
@@ -111,6 +113,38 @@ class Leg(Enum):
 
 
 @dataclass(frozen=True)
+class Average:
+    """A running average with fading memory: sample n weighs ``max(1/n, alpha)``.
+
+    A cumulative mean at first (no bias from the first sample, noise shrinking as 1/sqrt(n)),
+    an exponential moving average once ``1/n < alpha``. ``period``: the quantity is an angle
+    modulo ``2 * period`` (differences are wrapped). ``var`` estimates the raw samples' variance.
+    """
+
+    mean: float = math.nan
+    var: float = 0.0
+    n: int = 0
+
+    def add(self, raw: float, alpha: float, period: float | None = None) -> Average:
+        if self.n == 0 or math.isnan(self.mean):
+            return Average(raw, 0.0, 1)
+        w = max(1.0 / (self.n + 1), alpha)
+        d = raw - self.mean
+        if period is not None:
+            d = math.remainder(d, 2.0 * period)
+        mean = self.mean + w * d
+        if period is not None:
+            mean = math.remainder(mean, 2.0 * period)
+        return Average(mean, (1.0 - w) * (self.var + w * d * d), self.n + 1)
+
+    def sigma(self, alpha: float) -> float:
+        """Standard deviation of ``mean`` (as an estimate of a constant under the samples' noise)."""
+        if self.n == 0:
+            return math.inf
+        return math.sqrt(self.var * max(1.0 / self.n, alpha / (2.0 - alpha)))
+
+
+@dataclass(frozen=True)
 class ServoState:
     """Everything the servo carries between ticks; observable by the loop and the logs."""
 
@@ -122,15 +156,12 @@ class ServoState:
     settled_ticks: int = 0  # consecutive ticks with the stage error below threshold
     lost_ticks: int = 0  # consecutive unusable views
     error: float = math.nan  # the stage's (filtered) error: px, or m left on stage 4's ADVANCE leg
-    mean: float = math.nan  # the stage's filter: mean and variance of its filtered quantity
-    var: float = 0.0
-    heading_mean: float = math.nan  # stage 3: filtered e_au of the heading line (px), for realigning
-    heading_var: float = 0.0
+    filtered: Average = Average()  # stages 1-2: the epipole quantity the stage's motion leaves constant
+    heading: Average = Average()  # stage 3: e_au of the heading line (px), for realigning
     realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
-    yaw_mean: float = math.nan  # stage 3 / RETURN: the camera's (constant) yaw error, averaged (rad)
-    yaw_count: int = 0
+    yaw: Average = Average()  # stage 3 / RETURN: the camera's (constant) yaw error, averaged (rad)
     realigning: bool = False  # back in stage 1 from stage 3
-    drive_sign: int = 0  # stage 1's side: +1 goal ahead of the heading, -1 behind, 0 undecided
+    line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
     advance_m: float = 0.0  # stage 4 ADVANCE leg length
     travelled_m: float = 0.0  # dead-reckoned along the ADVANCE leg
     last_t: float | None = None
@@ -213,42 +244,48 @@ class FourStageServo:
         after = Stage.TRANSLATE if st.realigning and self.cfg.hold_camera_stage1 else Stage.ALIGN_CAMERA
         if not obs.baseline_defined:  # at the goal position (up to height): no line to align to
             return STOP, self._settle(replace(st, error=0.0), True, after)
-        if self.cfg.hold_camera_stage1:  # the camera holds still: its bearing from its axis is constant
-            mean, var = self._ema(st.mean, st.var, wrap_angle(obs.bearing - obs.phi), math.pi)
-            bearing = wrap_angle(mean + obs.phi)
-        else:
-            mean, var = self._ema(st.mean, st.var, obs.bearing, math.pi)
-            bearing = mean
-        side = self._choose_side(bearing, obs.yaw_error, obs.phi, st.drive_sign)
-        target = bearing if side > 0 else wrap_angle(bearing + math.pi)
+        a = self.cfg.filter_alpha
+        if self.cfg.hold_camera_stage1:
+            # the camera holds still: the goal's line, seen from its axis, is constant
+            avg = st.filtered.add(math.atan(math.tan(obs.bearing - obs.phi)), a, math.pi / 2)
+            end = self._choose_end(avg.mean, obs.yaw_error, st.line_end)
+            target = wrap_angle(end + obs.phi)
+        else:  # the paper: the nearest zero of e_au, the camera turning with the robot
+            avg = st.filtered.add(math.atan(math.tan(obs.bearing)), a, math.pi / 2)
+            end, target = math.nan, avg.mean
         e_au = -obs.fx * math.tan(clamp(target, -MAX_BEARING, MAX_BEARING))
-        below = abs(target) < max(math.atan(self.cfg.e_au_threshold_px / obs.fx), NOISE_SIGMAS * self._noise(var))
-        st = replace(st, mean=mean, var=var, error=e_au, drive_sign=side)
+        below = abs(target) < max(math.atan(self.cfg.e_au_threshold_px / obs.fx), NOISE_SIGMAS * avg.sigma(a))
+        st = replace(st, filtered=avg, error=e_au, line_end=end)
         return Command(0.0, -self.cfg.k1 * e_au, 0.0), self._settle(st, below, after)
 
-    def _choose_side(self, bearing: float, yaw_error: float, phi: float, current: int) -> int:
-        """+1: goal ahead after stage 1 (drive forward), -1: behind; whichever needs less final pan.
+    def _choose_end(self, line: float, yaw_error: float, previous: float) -> float:
+        """Which end of the goal's line (camera-frame angle ``line`` or ``line + pi``) the heading takes.
 
-        Turning the heading by ``a`` leaves the final pan ``phi - yaw_error - a``.
+        The one that leaves the smaller final pan: heading at camera angle ``e`` leaves the pan
+        ``-yaw_error - e`` once stage 2 has turned the camera to the desired yaw. Whether the goal
+        lies ahead or behind along it is stage 3's business (its disparity vote): the calibrated
+        baseline's sign flips on noisy frames, the line does not. Hysteresis keeps the choice.
         """
-        ahead = abs(wrap_angle(phi - yaw_error - bearing))
-        behind = abs(wrap_angle(phi - yaw_error - bearing - math.pi))
-        if current > 0 and ahead <= behind + SIDE_HYSTERESIS:
-            return 1
-        if current < 0 and behind <= ahead + SIDE_HYSTERESIS:
-            return -1
-        return 1 if ahead <= behind else -1
+        ends = (line, wrap_angle(line + math.pi))
+        pans = [abs(wrap_angle(-yaw_error - e)) for e in ends]
+        best = 0 if pans[0] <= pans[1] else 1
+        if not math.isnan(previous):
+            kept = 0 if abs(wrap_angle(ends[0] - previous)) <= math.pi / 2 else 1
+            if pans[kept] <= pans[1 - kept] + SIDE_HYSTERESIS:
+                best = kept
+        return ends[best]
 
     def _align_camera(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
         # only the pan moves: yaw_error - phi is constant, the filter on it adds no lag
         raw = obs.yaw_error if obs.baseline_defined else math.atan(obs.err_rot / obs.fx)
-        mean, var = self._ema(st.mean, st.var, raw - obs.phi, math.pi / 2)
-        yaw = math.remainder(mean + obs.phi, math.pi)  # the yaw error, modulo pi like the epipoles
+        a = self.cfg.filter_alpha
+        avg = st.filtered.add(raw - obs.phi, a, math.pi / 2)
+        yaw = math.remainder(avg.mean + obs.phi, math.pi)  # the yaw error, modulo pi like the epipoles
         e_diff = obs.fx * math.tan(yaw)
-        below = abs(yaw) < max(math.atan(self.cfg.e_diff_threshold_px / obs.fx), NOISE_SIGMAS * self._noise(var))
-        st = self._settle(replace(st, mean=mean, var=var, error=e_diff), below, Stage.TRANSLATE)
+        below = abs(yaw) < max(math.atan(self.cfg.e_diff_threshold_px / obs.fx), NOISE_SIGMAS * avg.sigma(a))
+        st = self._settle(replace(st, filtered=avg, error=e_diff), below, Stage.TRANSLATE)
         if st.stage == Stage.TRANSLATE:  # the yaw left over: stage 3 does not turn, it stays
-            st = replace(st, yaw_mean=yaw, yaw_count=1)
+            st = replace(st, yaw=Average(yaw, avg.var, min(avg.n, round(1.0 / a))))
         return Command(0.0, 0.0, -self.cfg.k2 * e_diff), st
 
     def _err_pix(self, obs: ServoObservation, st: ServoState) -> tuple[float, ServoState]:
@@ -258,14 +295,13 @@ class FourStageServo:
         its average over the stage's calibrated estimates (TwoView.R with a baseline) beats any
         single frame's, and is still there when the baseline vanishes near the goal.
         """
-        yaw, n = st.yaw_mean, st.yaw_count
+        yaw = st.yaw
         if obs.status == "ok" and math.isfinite(obs.yaw_R):
-            yaw = obs.yaw_R if n == 0 or math.isnan(yaw) else yaw + (obs.yaw_R - yaw) / (n + 1)
-            n += 1
-        err = obs.err_pix0 - (yaw if math.isfinite(yaw) else 0.0) * obs.err_pix_per_yaw
+            yaw = yaw.add(obs.yaw_R, 0.0)  # a constant: the plain mean of every estimate
+        err = obs.err_pix0 - (yaw.mean if yaw.n else 0.0) * obs.err_pix_per_yaw
         if self.cfg.err_pix == "max":  # the paper's statistic, with the flow vote's sign
             err = math.copysign(obs.err_pix_max, err)
-        return err, replace(st, yaw_mean=yaw, yaw_count=n)
+        return err, replace(st, yaw=yaw)
 
     def _translate(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
         err, st = self._err_pix(obs, st)
@@ -274,14 +310,13 @@ class FourStageServo:
         if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined:
             turn = math.atan(math.tan(obs.bearing))  # what stage 1 would turn; the held pan turns back
             line = -obs.fx * math.tan(clamp(turn, -MAX_BEARING, MAX_BEARING))
-            h, hv = self._ema(st.heading_mean, st.heading_var, line)
-            off = abs(h) > max(self.cfg.realign_threshold_px, NOISE_SIGMAS * self._noise(hv))
+            h = st.heading.add(line, self.cfg.filter_alpha)
+            off = abs(h.mean) > max(self.cfg.realign_threshold_px, NOISE_SIGMAS * h.sigma(self.cfg.filter_alpha))
             off = off and self.robot.pan_min_rad <= obs.phi - turn <= self.robot.pan_max_rad
             count = st.realign_ticks + 1 if off else 0
             if count >= self.cfg.settle_ticks:
-                return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True,
-                                     yaw_mean=st.yaw_mean, yaw_count=st.yaw_count)
-            st = replace(st, heading_mean=h, heading_var=hv, realign_ticks=count)
+                return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True, yaw=st.yaw)
+            st = replace(st, heading=h, realign_ticks=count)
         below = abs(st.error) < self.cfg.err_pix_threshold_px
         if not self.cfg.align_robot:
             return cmd, self._settle(st, below, Stage.DONE)
@@ -320,31 +355,10 @@ class FourStageServo:
             return cmd, self._settle(st, below, Stage.DONE)
         settled = st.settled_ticks + 1 if below else 0
         if settled >= self.cfg.settle_ticks:
-            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw_mean=math.atan(st.error / obs.fx), yaw_count=1)
+            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw=Average(math.atan(st.error / obs.fx), 0.0, 1))
         return cmd, replace(st, settled_ticks=settled)
 
     # bookkeeping -----------------------------------------------------------------------------
-
-    def _ema(self, mean: float, var: float, raw: float, period: float | None = None) -> tuple[float, float]:
-        """Exponential moving mean and variance (weight ``control.filter_alpha`` for the new sample).
-
-        ``period``: the quantity is an angle modulo ``2 * period`` (differences are wrapped).
-        """
-        a = self.cfg.filter_alpha
-        if math.isnan(mean) or a >= 1.0:
-            return raw, 0.0
-        d = raw - mean
-        if period is not None:
-            d = math.remainder(d, 2.0 * period)
-        out = mean + a * d
-        if period is not None:
-            out = math.remainder(out, 2.0 * period)
-        return out, (1.0 - a) * (var + a * d * d)
-
-    def _noise(self, var: float) -> float:
-        """Standard deviation of the filtered mean for raw samples of variance ``var`` (0 unfiltered)."""
-        a = self.cfg.filter_alpha
-        return math.sqrt(var * a / (2.0 - a))
 
     def _settle(self, st: ServoState, below: bool, next_stage: Stage) -> ServoState:
         settled = st.settled_ticks + 1 if below else 0
@@ -353,14 +367,13 @@ class FourStageServo:
         return self._enter(st, next_stage)
 
     def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
-        return replace(st, leg=leg, settled_ticks=0, error=math.nan, mean=math.nan, var=0.0)
+        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average())
 
     def _enter(self, st: ServoState, stage: Stage) -> ServoState:
         resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)
         return replace(st, stage=stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
-                       settled_ticks=0, error=math.nan, mean=math.nan, var=0.0, heading_mean=math.nan,
-                       heading_var=0.0, realign_ticks=0, realigning=False,
-                       yaw_mean=st.yaw_mean if resume else math.nan, yaw_count=st.yaw_count if resume else 0)
+                       settled_ticks=0, error=math.nan, filtered=Average(), heading=Average(), realign_ticks=0,
+                       realigning=False, yaw=st.yaw if resume else Average())
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)

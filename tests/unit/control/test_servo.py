@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from onboard.config import ControlConfig, config_from_dict
 from onboard.control.observation import ServoObservation
-from onboard.control.servo import FourStageServo, Leg, ServoState, Stage
+from onboard.control.servo import Average, FourStageServo, Leg, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams, UnicycleState, camera_pose, integrate
 
 F = 300.0
@@ -46,24 +46,31 @@ def test_stage1_turns_towards_the_goal_with_the_paper_law_and_the_pan_holds_the_
     e_au = -F * math.tan(math.radians(1.0))  # the epipole in the heading frame
     assert cmd.u2 == pytest.approx(-CFG.k1 * e_au) and cmd.u2 > 0  # goal on the left: turn left
     assert cmd.u3 == pytest.approx(-cmd.u2) and cmd.u1 == 0.0
-    assert state.stage == Stage.ROTATE_ROBOT and state.error == pytest.approx(e_au) and state.drive_sign == 1
+    assert state.stage == Stage.ROTATE_ROBOT and state.error == pytest.approx(e_au)
+    assert state.line_end == pytest.approx(math.radians(1.0))  # the goal's end of the line (phi = 0)
     paper = servo(hold_camera_stage1=False)
     cmd, _ = paper.step(obs(bearing=math.radians(-1.0)), paper.initial_state())
     assert cmd.u2 < 0 and cmd.u3 == 0.0
 
 
-def test_stage1_picks_the_side_that_keeps_the_final_pan_small() -> None:
+def test_stage1_picks_the_end_of_the_line_that_keeps_the_final_pan_small() -> None:
     s = servo()
-    # goal 100 deg to the left, desired camera looking like ours: ahead would need 100 deg of pan,
-    # behind 80: align the back with the goal (turn right by 80) and drive backwards later
+    # goal 100 deg to the left, desired camera looking like ours: heading at the goal would need
+    # 100 deg of pan, away from it 80: turn right by 80 (stage 3 will then drive backwards)
     cmd, state = s.step(obs(bearing=math.radians(100.0)), s.initial_state())
-    assert state.drive_sign == -1 and cmd.u2 < 0
-    # the same goal but the desired camera looks 60 deg further left: now ahead needs only 40
+    assert state.line_end == pytest.approx(math.radians(-80.0)) and cmd.u2 < 0
+    # the same goal but the desired camera looks 60 deg further left: towards it needs only 40
     cmd, state = s.step(obs(bearing=math.radians(100.0), yaw_error=math.radians(-60.0)), s.initial_state())
-    assert state.drive_sign == 1 and cmd.u2 > 0
-    # hysteresis: a side once chosen survives a marginally better other side
-    _, state = s.step(obs(bearing=math.radians(86.0)), in_stage(Stage.ROTATE_ROBOT, drive_sign=-1))
-    assert state.drive_sign == -1
+    assert state.line_end == pytest.approx(math.radians(100.0)) and cmd.u2 > 0
+    # hysteresis: an end once chosen survives a marginally better other end
+    _, state = s.step(obs(bearing=math.radians(86.0)),
+                      in_stage(Stage.ROTATE_ROBOT, line_end=math.radians(-94.0)))
+    assert state.line_end == pytest.approx(math.radians(-94.0))
+    # the line does not care which way the goal lies on it: a baseline flipped by 180 deg
+    # (a noisy frame's cheirality) leaves the choice and the command alone
+    a = s.step(obs(bearing=math.radians(30.0), yaw_error=0.1), s.initial_state())
+    b = s.step(obs(bearing=math.radians(30.0 - 180.0), yaw_error=0.1), s.initial_state())
+    assert a[0] == b[0] and a[1].line_end == pytest.approx(b[1].line_end)
 
 
 def test_a_stage_ends_after_settle_ticks_below_threshold_and_a_spike_restarts_the_count() -> None:
@@ -260,14 +267,14 @@ def test_stage3_removes_the_yaw_left_over_from_stage2_averaged_over_the_stage() 
     yaw = math.radians(1.0)
     slope = -F  # d Err_pix / d yaw for a sideways motion: every point shifts by -f per radian
     raw = yaw * slope  # what the yaw alone makes of Err_pix at the goal (the actual view shifted)
-    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw_mean=yaw, yaw_count=1)
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Average(yaw, 0.0, 1))
     means = []
     for k in range(3):  # noisy calibrated yaws around the true one, then the baseline vanishes
         good = k < 2
         o = obs(t=k * DT, status="ok" if good else "no_baseline", err_pix=raw, err_pix0=raw, err_pix_per_yaw=slope,
                 yaw_R=yaw + (0.0005 if k % 2 else -0.0005) if good else 0.0)
         cmd, state = s.step(o, state)
-        means.append((state.yaw_mean, state.yaw_count))
+        means.append((state.yaw.mean, state.yaw.n))
         assert abs(cmd.u1) < 0.005  # at the goal: (almost) no motion, although err_pix0 says -5 px
     assert means[1] == (pytest.approx(yaw, abs=1e-4), 3)  # two calibrated samples averaged in
     assert state.stage == Stage.ALIGN_ROBOT  # the no_baseline tick used the held average
@@ -275,14 +282,14 @@ def test_stage3_removes_the_yaw_left_over_from_stage2_averaged_over_the_stage() 
 
 def test_a_realign_skips_stage2_and_resumes_stage3_with_its_yaw_estimate() -> None:
     s = servo(realign_threshold_px=10.0, filter_alpha=1.0)
-    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw_mean=0.01, yaw_count=7)
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Average(0.01, 0.0, 7))
     for k in range(3):  # the goal drifts off the heading line: e_au 21 px
         _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(4.0), phi=0.3), state)
-    assert state.stage == Stage.ROTATE_ROBOT and state.realigning and state.yaw_count == 7
+    assert state.stage == Stage.ROTATE_ROBOT and state.realigning and state.yaw.n == 7
     for k in range(3, 6):  # aligned again: the camera held its view, so stage 2 is skipped
         _, state = s.step(obs(t=k * DT, bearing=math.radians(0.1), phi=0.3), state)
     assert state.stage == Stage.TRANSLATE and not state.realigning
-    assert (state.yaw_mean, state.yaw_count) == (0.01, 7)
+    assert (state.yaw.mean, state.yaw.n) == (0.01, 7)
 
 
 def test_no_realign_when_the_turn_would_drive_the_pan_past_its_end_stop() -> None:
@@ -318,4 +325,18 @@ def test_stage2_settles_with_the_pan_near_its_end_stop() -> None:
     for k in range(4):
         _, state = s.step(obs(t=k * DT, phi=math.pi / 2, yaw_error=math.radians(-0.5)), state)
     assert state.stage == Stage.TRANSLATE
-    assert state.yaw_mean == pytest.approx(math.radians(-0.5))
+    assert state.yaw.mean == pytest.approx(math.radians(-0.5))
+
+
+def test_average_is_a_plain_mean_first_then_fades_and_wraps_angles() -> None:
+    avg = Average()
+    for x in (1.0, 2.0, 3.0, 6.0):
+        avg = avg.add(x, 0.3)
+    assert avg.n == 4 and avg.mean == pytest.approx(2.0 + 0.3 * (6.0 - 2.0))  # 1/4 < 0.3: fading now
+    plain = Average()
+    for x in (1.0, 2.0, 3.0):
+        plain = plain.add(x, 0.0)
+    assert plain.mean == pytest.approx(2.0) and plain.var == pytest.approx(2.0 / 3)
+    assert plain.sigma(0.0) == pytest.approx(math.sqrt(2.0 / 9))
+    ang = Average().add(math.radians(179.0), 0.0, math.pi).add(math.radians(-179.0), 0.0, math.pi)
+    assert abs(ang.mean) == pytest.approx(math.pi)  # the mean of +-179 deg is 180, not 0
