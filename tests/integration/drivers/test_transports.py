@@ -37,7 +37,8 @@ def test_motion_odometry_bump_and_vanish(kind: str, transport: str) -> None:
             base.drive(0.1, 0.0)
             sim.set_bump(right=True)
             assert wait_until(lambda: base.safety is not None)
-            assert stop_commanded(sim) and base.sensors().hazard == "bump"
+            # the driver latched the stop; its bytes may still be on the wire to the simulator
+            assert wait_until(lambda: stop_commanded(sim)) and base.sensors().hazard == "bump"
             with pytest.raises(SafetyStop):
                 base.drive(0.1, 0.0)
 
