@@ -91,7 +91,9 @@ def test_sigterm_mid_run_stops_the_motors_and_exits_0(tmp_path: Path) -> None:
                 messages.append(notify.recv(4096).decode())
             except TimeoutError:
                 break
-        time.sleep(0.2)  # the server thread delivers the last bytes
+        settle = time.monotonic() + 10.0  # the server thread still delivers the last bytes it read
+        while sim.wheel_speeds != (0.0, 0.0) and time.monotonic() < settle:
+            time.sleep(0.05)
         assert sim.wheel_speeds == (0.0, 0.0)
     notify.close()
     assert proc.returncode == 0, err
