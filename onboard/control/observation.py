@@ -43,14 +43,12 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
   This is what tells front from back in stage 3: the epipole cannot (it is the same point for a
   goal ahead or behind) and the calibrated baseline direction becomes noise near the goal,
   whereas the disparity vote stays decisive until the disparities themselves vanish.
-* ``features``: the inliers' disparities keyed by the desired feature, for
-  :func:`yaw_from_motion` (two frames of one translation separate a yaw from a sideways motion).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -67,23 +65,8 @@ MIN_HORIZONTAL_BASELINE = 0.1
 
 #: fewest matches the feature errors are averaged over
 MIN_FEATURES = 5
-#: fewest features two frames must share for the yaw from their disparities
-MIN_COMMON_FEATURES = 15
 
 NAN = float("nan")
-
-
-@dataclass(frozen=True)
-class Disparities:
-    """One frame's horizontal disparities per match, keyed by the desired (map) feature.
-
-    The key is the desired feature's stored canonical coordinates ``x + i y``: the same number in
-    every frame that matches that feature, so two frames' disparities can be paired without ids.
-    """
-
-    key: NDArray[np.complex128]
-    du: NDArray[np.float64]  # u_a - u_d, level px
-    rot: NDArray[np.float64]  # d u_a / d(actual yaw) = f (1 + x_a^2), px/rad
 
 
 @dataclass(frozen=True)
@@ -107,7 +90,6 @@ class ServoObservation:
     yaw_R: float = NAN  # yaw_actual - yaw_desired of TwoView.R (E's; the fitted rotation if no_baseline)
     err_pix_max: float = NAN  # the paper's max |u_a - u_d| over the inliers, px
     err_rot: float = NAN  # yaw error from the feature azimuths, px (f tan)
-    features: Disparities | None = field(default=None, compare=False, repr=False)  # the inliers' disparities
 
     @property
     def usable(self) -> bool:
@@ -160,7 +142,6 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
     ud = camera.level_pixels(xb[mask])[:, 0]
     R, c, tb = two_view.R, two_view.baseline_in_a, two_view.t
     base.update(_feature_errors(ua, ud, f, phi, math.atan2(-R[0, 2], R[2, 2]) if R is not None else NAN))
-    base["features"] = Disparities(xb[mask, 0] + 1j * xb[mask, 1], ua - ud, f * (1.0 + (ua / f) ** 2))
     if two_view.status == "ok" and c is not None and tb is not None:
         base.update(_epipole_errors(c, tb, f, phi))
     return ServoObservation(**base)  # type: ignore[arg-type]
@@ -221,40 +202,3 @@ def _epipole_errors(c: NDArray[np.float64], tb: NDArray[np.float64], f: float, p
     yaw = math.atan2(cx, cz) - math.atan2(tx, tz)
     yaw = math.atan(math.tan(yaw)) if abs(math.cos(yaw)) > 1e-12 else math.pi / 2
     return {"e_au": e_au, "e_du": e_du, "bearing": bearing, "yaw_error": yaw, "horizontal_baseline": horizontal}
-
-
-def yaw_from_motion(ref: Disparities, now: Disparities) -> tuple[float, float, float] | None:
-    """The actual camera's yaw error from two frames of one straight translation: (yaw, q, sigma).
-
-    A translation and a yaw both shift features sideways; what tells them apart is depth: the
-    translational disparity of feature i is ``k_i (s - s_goal)`` with ``k_i`` its (unknown)
-    inverse-depth rate, the rotational one ``yaw rot_i`` whatever the depth. With the camera's yaw
-    constant along the way (stage 3 does not turn), eliminating every ``k_i`` between a reference
-    frame and this one leaves ``du_now = q du_ref + yaw (1 - q) rot`` over all shared features,
-    ``q = (s - s_goal) / (s_ref - s_goal)`` the share of the way still to go: a least-squares fit
-    (one round of trimming at 3 MADs) of two numbers over ~100 features. ``sigma`` is the yaw's
-    standard error (rad). None with too few shared features or too little travel (q near 1).
-    This breaks the yaw/sideways-translation ambiguity that a single frame pair leaves (bas-relief:
-    on a sideways approach 1 degree of yaw poses as ~5 cm).
-    """
-    _, i_ref, i_now = np.intersect1d(ref.key, now.key, assume_unique=False, return_indices=True)
-    if len(i_ref) < MIN_COMMON_FEATURES:
-        return None
-    y = now.du[i_now]
-    X = np.column_stack((ref.du[i_ref], now.rot[i_now]))
-    keep = np.ones(len(y), bool)
-    for _ in range(2):
-        coef, *_ = np.linalg.lstsq(X[keep], y[keep], rcond=None)
-        res = y - X @ coef
-        mad = float(np.median(np.abs(res[keep] - np.median(res[keep])))) * 1.4826
-        keep = np.abs(res) <= max(3.0 * mad, 1e-9)
-        if keep.sum() < MIN_COMMON_FEATURES:
-            return None
-    coef, *_ = np.linalg.lstsq(X[keep], y[keep], rcond=None)
-    q, beta = float(coef[0]), float(coef[1])
-    if not 1.0 - q > 0.15:
-        return None
-    res = y[keep] - X[keep] @ coef
-    s2 = float(res @ res) / max(int(keep.sum()) - 2, 1)
-    cov = s2 * np.linalg.inv(X[keep].T @ X[keep])
-    return beta / (1.0 - q), q, math.sqrt(max(float(cov[1, 1]), 0.0)) / (1.0 - q)

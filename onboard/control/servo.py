@@ -22,12 +22,9 @@ comes from ``obs.t``. The stages, with the paper's laws and the error signals of
    camera is already at the goal position) the feature azimuth error ``err_rot`` replaces it.
 3. TRANSLATE, ``U = [-k3 Err_pix, 0, 0]``: drive along the heading. Err_pix is signed (negative
    = goal ahead, by the disparity vote of observation.py), so u1's sign says forward or
-   backward and flips by itself after an overshoot. The camera's yaw left over from stage 2 is
-   taken out of Err_pix first (on a sideways approach 1 degree poses as ~5 cm), estimated from the
-   motion itself once the robot has travelled a little (see ``_err_pix``). With
-   ``control.realign_threshold_px`` > 0, a goal that has left the heading line (stage 1 ended on
-   a noisy epipole) sends the servo back to stage 1, once the offset is clear of the epipole's own
-   noise, and the turn keeps the pan within its range.
+   backward and flips by itself after an overshoot. With ``control.realign_threshold_px`` > 0,
+   a goal that has left the heading line (stage 1 ended on a noisy epipole) sends the servo back
+   to stage 1, once the offset is clear of the epipole's own noise.
 4. ALIGN_ROBOT, the paper's ``U = [0, -k4 Err_pix, -k5 phi]`` (Err_pix = ``err_rot``, the
    rotational error): the pan moves at ``-k5 phi`` relative to the robot and the camera's world
    yaw at ``-k4 Err_pix``, i.e. the robot turns under a camera that holds the view. As in stage
@@ -72,11 +69,11 @@ Failure outcomes, both terminal with a stop command:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, replace
 from enum import Enum, IntEnum
 
 from onboard.config import ControlConfig
-from onboard.control.observation import Disparities, ServoObservation, yaw_from_motion
+from onboard.control.observation import ServoObservation
 from onboard.control.unicycle import STOP, Command, UnicycleParams, clamp, ramp, saturate, wrap_angle
 
 #: |bearing| beyond which the epipole is treated as at infinity (tan is capped here)
@@ -89,16 +86,6 @@ ADVANCE_SPEED_M_S = 0.1
 ADVANCE_TOLERANCE_M = 1e-3
 #: an epipole error within this many standard deviations of its filtered mean counts as zero
 NOISE_SIGMAS = 3.0
-#: stage 3 keeps a frame's disparities every this much travel (m), the last MAX_SNAPSHOTS of them
-SNAPSHOT_STEP_M = 0.05
-MAX_SNAPSHOTS = 16
-#: the yaw from the motion pairs this frame with the newest snapshot at least this far back (m)
-MOTION_BASELINE_M = 0.25
-#: a yaw from the motion is used when its standard error is below this (rad), it differs from the
-#: calibrated one by less than MAX_MOTION_YAW_CORRECTION, and MIN_MOTION_YAWS of them agree
-MAX_MOTION_YAW_SIGMA = math.radians(0.5)
-MAX_MOTION_YAW_CORRECTION = math.radians(2.0)
-MIN_MOTION_YAWS = 3
 
 
 class Stage(IntEnum):
@@ -176,9 +163,7 @@ class ServoState:
     realigning: bool = False  # back in stage 1 from stage 3
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
     advance_m: float = 0.0  # stage 4 ADVANCE leg length
-    travelled_m: float = 0.0  # dead-reckoned along the heading since the stage (stage 4: leg) began
-    snapshots: tuple[tuple[float, Disparities], ...] = field(default=(), compare=False, repr=False)
-    motion_yaw: Average = Average()  # stage 3: the yaw error from the motion (yaw_from_motion), averaged
+    travelled_m: float = 0.0  # dead-reckoned along the ADVANCE leg
     last_t: float | None = None
     last_command: Command = STOP  # the previous tick's command (ramped: what the base does)
     failed_in: Stage | None = None
@@ -304,36 +289,19 @@ class FourStageServo:
         return Command(0.0, 0.0, -self.cfg.k2 * e_diff), st
 
     def _err_pix(self, obs: ServoObservation, st: ServoState) -> tuple[float, ServoState]:
-        """Stage 3's Err_pix with the camera's yaw error removed.
+        """Stage 3's Err_pix with the camera's yaw error removed, averaged over the stage.
 
-        Nothing turns while the robot translates, so the yaw left over from stage 2 is a constant.
-        Two estimates: the plain mean of the frames' calibrated ones (TwoView.R), and, once the robot
-        has come ``MOTION_BASELINE_M`` along the line, the yaw that the motion itself separates from
-        a sideways translation (:func:`~onboard.control.observation.yaw_from_motion`, against a
-        frame kept from that far back). A single frame pair cannot tell a yaw from a sideways
-        translation, so R's yaw carries a bias on sideways approaches (0.5-1 degree measured, i.e.
-        5-9 cm at the goal); the motion's is preferred whenever it is precise enough.
+        Nothing turns while the robot translates, so the yaw left over from stage 2 is a constant:
+        its average over the stage's calibrated estimates (TwoView.R with a baseline) beats any
+        single frame's, and is still there when the baseline vanishes near the goal.
         """
         yaw = st.yaw
         if obs.status == "ok" and math.isfinite(obs.yaw_R):
             yaw = yaw.add(obs.yaw_R, 0.0)  # a constant: the plain mean of every estimate
-        motion, snaps, s = st.motion_yaw, st.snapshots, st.travelled_m
-        feats = obs.features
-        if feats is not None:
-            ref = next((f for s_ref, f in reversed(snaps) if abs(s - s_ref) >= MOTION_BASELINE_M), None)
-            est = yaw_from_motion(ref, feats) if ref is not None else None
-            # near the goal only (|q| < 1/2: closer than the baseline back): the model is linear in
-            # the travel, which holds over a short way, and it is near the goal that the yaw matters
-            if (est is not None and est[2] < MAX_MOTION_YAW_SIGMA and abs(est[1]) < 0.5
-                    and (not yaw.n or abs(est[0] - yaw.mean) < MAX_MOTION_YAW_CORRECTION)):
-                motion = motion.add(est[0], self.cfg.filter_alpha)
-            if not snaps or abs(s - snaps[-1][0]) >= SNAPSHOT_STEP_M:
-                snaps = (*snaps, (s, feats))[-MAX_SNAPSHOTS:]
-        known = motion if motion.n >= MIN_MOTION_YAWS else yaw
-        err = obs.err_pix0 - (known.mean if known.n else 0.0) * obs.err_pix_per_yaw
+        err = obs.err_pix0 - (yaw.mean if yaw.n else 0.0) * obs.err_pix_per_yaw
         if self.cfg.err_pix == "max":  # the paper's statistic, with the flow vote's sign
             err = math.copysign(obs.err_pix_max, err)
-        return err, replace(st, yaw=yaw, motion_yaw=motion, snapshots=snaps)
+        return err, replace(st, yaw=yaw)
 
     def _translate(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
         err, st = self._err_pix(obs, st)
@@ -347,8 +315,7 @@ class FourStageServo:
             off = off and self.robot.pan_min_rad <= obs.phi - turn <= self.robot.pan_max_rad
             count = st.realign_ticks + 1 if off else 0
             if count >= self.cfg.settle_ticks:
-                return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True, yaw=st.yaw,
-                                     motion_yaw=st.motion_yaw)
+                return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True, yaw=st.yaw)
             st = replace(st, heading=h, realign_ticks=count)
         below = abs(st.error) < self.cfg.err_pix_threshold_px
         if not self.cfg.align_robot:
@@ -400,14 +367,13 @@ class FourStageServo:
         return self._enter(st, next_stage)
 
     def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
-        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average(), travelled_m=0.0, snapshots=())
+        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average())
 
     def _enter(self, st: ServoState, stage: Stage) -> ServoState:
         resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)
         return replace(st, stage=stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
                        settled_ticks=0, error=math.nan, filtered=Average(), heading=Average(), realign_ticks=0,
-                       realigning=False, yaw=st.yaw if resume else Average(),
-                       motion_yaw=st.motion_yaw if resume else Average(), travelled_m=0.0, snapshots=())
+                       realigning=False, yaw=st.yaw if resume else Average())
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)

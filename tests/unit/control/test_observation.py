@@ -142,31 +142,3 @@ def test_err_pix_does_not_mistake_a_leftover_yaw_for_a_translation(phi_deg: floa
     # the raw vote is off by the yaw, and the first-order slope takes it back out
     assert abs(turned.err_pix0 - aligned.err_pix0) > 1.0
     assert turned.err_pix0 - turned.yaw_R * turned.err_pix_per_yaw == pytest.approx(aligned.err_pix, rel=0.05)
-
-
-def test_yaw_from_motion_separates_a_yaw_from_a_sideways_translation() -> None:
-    """Sideways approach with a 1 degree yaw left over: one frame pair cannot tell, two along the way can."""
-    from onboard.control.observation import yaw_from_motion
-
-    rng = np.random.default_rng(4)
-    P = _points(rng)
-    yaw, phi = math.radians(1.0), math.radians(85.0)  # the robot heading ~perpendicular to the view
-    heading = -phi
-    desired = CameraPose(0.0, 0.0, 0.5, 0.0, 0.0)
-    pd, sd = project(P, desired, ACTUAL)
-    xb = ACTUAL.to_canonical(pd + rng.normal(0.0, 0.3, pd.shape))  # the map: noisy once, then fixed
-
-    def at(dist: float):  # type: ignore[no-untyped-def]
-        pose = CameraPose(-dist * math.cos(heading), -dist * math.sin(heading), 0.5, yaw, 0.0)
-        pa, sa = project(P, pose, ACTUAL)
-        both = sa & sd
-        xa = ACTUAL.to_canonical(pa[both] + rng.normal(0.0, 0.3, (both.sum(), 2)))
-        return observe(xa, xb[both], ACTUAL, phi + yaw, 0.0, PARAMS)
-
-    ref, now = at(0.6), at(0.15)
-    est = yaw_from_motion(ref.features, now.features)  # type: ignore[arg-type]
-    assert est is not None
-    y, q, sigma = est
-    assert y == pytest.approx(yaw, abs=math.radians(0.15)) and sigma < math.radians(0.2)
-    assert q == pytest.approx(0.15 / 0.6, abs=0.05)  # the share of the way still to go
-    assert yaw_from_motion(now.features, now.features) is None  # no travel: nothing to tell them apart
