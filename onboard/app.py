@@ -37,7 +37,7 @@ from onboard.clock import Clock
 from onboard.config import Config
 from onboard.control.observation import ServoObservation, observe
 from onboard.control.servo import FourStageServo, ServoState, Stage
-from onboard.control.unicycle import Command, UnicycleParams
+from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers import open_base, open_camera, open_pan
 from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
 from onboard.errors import DriverError, PlanningError, SafetyStop
@@ -151,13 +151,13 @@ class Perception:
             return self.see(frame)
 
 
-def drive(robot: Robot, v: float, omega: float) -> str | None:
+def drive(robot: Robot, v: float, omega: float) -> SafetyStop | None:
     """Command the base; a safety stop (bump, cliff, wheel drop) stops it and is returned."""
     try:
         robot.base.drive(v, omega)
     except SafetyStop as err:
         robot.emergency_stop()
-        return str(err)
+        return err
     return None
 
 
@@ -208,10 +208,8 @@ class MappingMode:
                 hazard = drive(robot, v, w)
                 if hazard is not None:
                     # the driver latched the stop; the operator sees it and may drive away after re-arming
-                    self.hazard, event, v, w = hazard, "bump", 0.0, 0.0
-                    clear = getattr(robot.base, "clear_safety", None)
-                    if clear is not None:
-                        clear()
+                    self.hazard, event, v, w = str(hazard), "bump", 0.0, 0.0
+                    robot.base.clear_safety()
             robot.pan.set_target(0.0)
         return TickRecord(stage="map", vertex=self.vertex, matches=res.matched, u1=v, u2=w, u3=0.0,
                           phi=robot.pan.angle(), event=event, **odometry_record(robot))
@@ -249,6 +247,7 @@ class Phase(Enum):
     FOLLOW = "follow"
     SWEEP = "sweep"
     TURN = "turn"
+    BACK_OFF = "back_off"
     DONE = "done"
     FAILED = "failed"
 
@@ -292,6 +291,9 @@ class NavigationOutcome:
     waypoints: int = 0
     replans: int = 0
     sweeps: int = 0
+    #: intermediate waypoints passed without servoing to them: the one after already verified
+    skipped: int = 0
+    bumps: int = 0
     path: list[int] = field(default_factory=list)
 
 
@@ -307,6 +309,10 @@ class NavigationMode:
     TURN_RAD = math.pi / 2
     TURNS = 3
     TURN_RATE_RAD_S = 0.5
+    #: after a bump: reverse this far by odometry (or for BACK_OFF_MAX_S), then localize and re-plan
+    BACK_OFF_M = 0.2
+    BACK_OFF_SPEED_M_S = 0.1
+    BACK_OFF_MAX_S = 6.0
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
                  goal_label: str = "goal", max_replans: int = 3) -> None:
@@ -317,6 +323,8 @@ class NavigationMode:
         self.control = cfg.control
         # the servo keeps working down to control.min_matches inliers (a map link needs vision.min_inliers)
         self.params = dataclasses.replace(RansacParams.from_config(cfg.vision), min_inliers=cfg.control.min_matches)
+        #: inliers a view needs to count as seen well (as for a map edge): passing and skipping waypoints
+        self.link_inliers = cfg.vision.min_inliers
         self.ratio = cfg.vision.ratio
         self.perception = Perception(robot)
         self.servo = FourStageServo(cfg.control, UnicycleParams.from_config(cfg))
@@ -332,6 +340,9 @@ class NavigationMode:
         self.last_obs: ServoObservation | None = None
         self.turns = 0
         self.turn_from = 0.0
+        self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
+        self.back_off_from: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, t
+        self.back_off_dir = -1.0
 
     # set-up ------------------------------------------------------------------------------------
 
@@ -397,14 +408,15 @@ class NavigationMode:
                 cmd, event, matches = self._follow(view, phi, tick)
         elif self.phase == Phase.TURN:
             cmd, event = self._turn()
-        moving = self.phase in (Phase.FOLLOW, Phase.TURN)
+        elif self.phase == Phase.BACK_OFF:
+            cmd, event = self._back_off(tick.t)
+        moving = self.phase in (Phase.FOLLOW, Phase.TURN, Phase.BACK_OFF)
         with tick.stage("command"):
             hazard = drive(robot, cmd.u1, cmd.u2) if moving else None
             if not moving:
                 robot.base.stop()
             if hazard is not None:
-                self._finish(False, "bumped")
-                event = "bump"
+                event = self._hazard(hazard, cmd, tick.t)
             elif self.phase == Phase.FOLLOW:
                 robot.pan.set_rate(cmd.u3, tick.period)
         obs = self.last_obs
@@ -430,6 +442,7 @@ class NavigationMode:
                 self._finish(False, f"unreachable: {err}")
                 return "unreachable"
             self.phase = Phase.FOLLOW
+            self._skip_visible(view, phi)
             return "localized"
         if self.sweep is None:
             self.sweep = Sweep.around(self.robot.pan, 0.0)
@@ -444,6 +457,31 @@ class NavigationMode:
             self.phase = Phase.TURN
             return "turn"
         return None
+
+    def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
+        """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
+        many times as a lost view may be); anything else, or a bump while backing away, ends the run."""
+        self.outcome.bumps += int(stop.cause == "bump")
+        if stop.cause != "bump" or self.phase == Phase.BACK_OFF or self.outcome.replans >= self.max_replans:
+            self._finish(False, "bumped" if stop.cause == "bump" else f"safety stop: {stop}")
+            return "bump"
+        self.robot.base.clear_safety()
+        self.outcome.replans += 1
+        pose = self.robot.base.odometry()
+        self.back_off_from = (pose.x, pose.y, t)
+        self.back_off_dir = -1.0 if cmd.u1 >= 0.0 else 1.0  # away from what the robot drove into
+        self.phase = Phase.BACK_OFF
+        self.robot.pan.set_target(0.0)
+        return "bump"
+
+    def _back_off(self, t: float) -> tuple[Command, str | None]:
+        """Reverse BACK_OFF_M from the bump (or give up after BACK_OFF_MAX_S), then localize again."""
+        x0, y0, t0 = self.back_off_from
+        pose = self.robot.base.odometry()
+        if math.hypot(pose.x - x0, pose.y - y0) >= self.BACK_OFF_M or t - t0 >= self.BACK_OFF_MAX_S:
+            self.phase = Phase.LOCALIZE
+            return STOP, "backed off"
+        return Command(self.back_off_dir * self.BACK_OFF_SPEED_M_S, 0.0, 0.0), None
 
     def _turn(self) -> tuple[Command, str | None]:
         """Turn in place by TURN_RAD (odometry), then look again."""
@@ -479,6 +517,27 @@ class NavigationMode:
         xa, xb = self._match(view, target)
         return observe(xa, xb, self.robot.camera_model, phi, t, self.params, focal_b=target.focal)
 
+    def _seen_well(self, obs: ServoObservation) -> bool:
+        """The view verifies as well as a map edge, with a baseline the servo can steer along."""
+        return obs.baseline_defined and obs.inliers >= self.link_inliers
+
+    def _skip_visible(self, view: View, phi: float) -> bool:
+        """Pass the next intermediate waypoint when the one after it already verifies from here.
+
+        The vertex the robot localized at may be right where it stands (no baseline to servo
+        along), and keyframes are dense: servoing to each one costs a stop and a re-alignment.
+        One at a time, so the robot never cuts the map's corners by more than a vertex.
+        """
+        if len(self.waypoints) < 2 or self.waypoints[0].final:
+            return False
+        if not self._seen_well(self._observe(view, phi, 0.0, self.waypoints[1])):
+            return False
+        self.waypoints.pop(0)
+        self.outcome.skipped += 1
+        self.passing = 0
+        self.state = self.servo.initial_state()
+        return True
+
     def _follow(self, view: View, phi: float, tick: Tick) -> tuple[Command, str | None, int]:
         target = self.waypoints[0]
         obs = self._observe(view, phi, tick.t, target)
@@ -486,48 +545,66 @@ class NavigationMode:
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
         # an intermediate waypoint only has to be passed close by: stage 3 within waypoint_err_pix_px
-        # (the goal gets the full err_pix_threshold_px and stage 4)
-        passed = (self.state.stage == Stage.TRANSLATE and self.state.ticks_in_stage > 1
-                  and abs(self.state.error) < self.control.waypoint_err_pix_px)
+        # for settle_ticks frames that see it well (the goal gets err_pix_threshold_px and stage 4)
+        near = (self.state.stage == Stage.TRANSLATE and abs(self.state.error) < self.control.waypoint_err_pix_px
+                and obs.inliers >= self.link_inliers)
+        self.passing = self.passing + 1 if near else 0
+        passed = self.passing >= self.control.settle_ticks
         reached = self.state.done or (not target.final and (passed or self.state.stage == Stage.ALIGN_ROBOT))
         if reached:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
             self.vertex = target.vertex
+            self.passing = 0
             event = "waypoint"
             if not self.waypoints:
                 self._finish(True, "reached the goal view")
-                return Command(0.0, 0.0, 0.0), "goal", obs.matches
+                return STOP, "goal", obs.matches
             self.state = self.servo.initial_state()
-            cmd = Command(0.0, 0.0, 0.0)
+            self._skip_visible(view, phi)
+            cmd = STOP
+        elif self.state.stage == Stage.TIMED_OUT:
+            # the view is there but the servo does not converge on it (typically a waypoint too
+            # close for its baseline to point anywhere): pass it if the next one verifies, else
+            # relocalize and re-plan; sweeping would only find the same view again
+            log.info("%s: %s", target.label, self.state.reason)
+            cmd = STOP
+            event = "skip" if self._skip_visible(view, phi) else self._replan(f"{target.label} timed out")
         elif self.state.needs_recovery:
             log.info("%s: %s; sweeping the camera", target.label, self.state.reason)
             self.phase = Phase.SWEEP
             self.sweep = Sweep.around(self.robot.pan, phi)
             self.outcome.sweeps += 1
-            cmd = Command(0.0, 0.0, 0.0)
+            cmd = STOP
             event = "sweep"
         return cmd, event, obs.matches
+
+    def _replan(self, why: str) -> str:
+        """Localize globally again and re-plan, up to max_replans times; then the run fails."""
+        if self.outcome.replans >= self.max_replans:
+            self._finish(False, f"lost: {why} after {self.outcome.replans} re-plans")
+            return "lost"
+        self.outcome.replans += 1
+        self.phase = Phase.LOCALIZE
+        self.sweep = None
+        return "replan"
 
     def _sweep_step(self, view: View, phi: float) -> tuple[str | None, int]:
         """Look for the current waypoint at the sweep's angles; lost -> relocalize and re-plan."""
         target = self.waypoints[0]
         obs = self._observe(view, phi, 0.0, target)
         self.last_obs = obs
-        if obs.usable and obs.matches >= self.control.min_matches and obs.inliers >= self.params.min_inliers:
+        # found needs more than the servo needs to keep going (hysteresis: no found/lost flapping)
+        found = obs.usable and obs.inliers >= self.link_inliers
+        if found or self._skip_visible(view, phi):
             self.phase = Phase.FOLLOW
             self.sweep = None
+            self.passing = 0
             self.state = self.servo.initial_state()
             self.robot.pan.set_target(phi)
             return "found", obs.matches
         if self._sweep_advance(phi):
-            if self.outcome.replans >= self.max_replans:
-                self._finish(False, f"lost: {target.label} not found after {self.outcome.replans} re-plans")
-                return "lost", obs.matches
-            self.outcome.replans += 1
-            self.phase = Phase.LOCALIZE
-            self.sweep = None
-            return "replan", obs.matches
+            return self._replan(f"{target.label} not found"), obs.matches
         return None, obs.matches
 
 

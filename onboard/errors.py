@@ -54,4 +54,12 @@ class DriverUnavailable(DriverError, UserInputError):
 
 
 class SafetyStop(DriverError):
-    """A safety condition (bump, cliff, wheel drop, mode drop) stopped the motors."""
+    """A safety condition (bump, cliff, wheel drop, mode drop) stopped the motors.
+
+    ``cause``: what stopped them, e.g. a :attr:`~onboard.drivers.base.BaseSensors.hazard`
+    ('bump', 'cliff', 'wheel_drop'), so a caller can tell a bump it may back away from.
+    """
+
+    def __init__(self, message: str, cause: str = "") -> None:
+        super().__init__(message)
+        self.cause = cause

@@ -24,6 +24,7 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     c.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
     c.add_argument("--route-m", type=float, help="map only the first metres of the corridor loop")
     c.add_argument("--json", action="store_true", help="print one JSON document")
+    c.add_argument("--out", metavar="DIR", help="keep each failed mission's map, run log and pictures in DIR")
     c.set_defaults(handler=_campaign)
 
 
@@ -69,7 +70,8 @@ def _campaign(args: argparse.Namespace) -> int:
         raise UserInputError(f"--missions {args.missions}: must be at least 1")
     if args.jobs < 1:
         raise UserInputError(f"--jobs {args.jobs}: must be at least 1")
-    result = run_campaign(args.missions, args.seed, jobs=args.jobs, route_length_m=args.route_m, progress=progress)
+    result = run_campaign(args.missions, args.seed, jobs=args.jobs, route_length_m=args.route_m,
+                          out_dir=Path(args.out) if args.out else None, progress=progress)
     doc = result.summary()
     if args.json:
         emit_json(doc)

@@ -233,6 +233,9 @@ class MobileBase(Device):
         with self._lock:
             self._stop_hook()
 
+    def clear_safety(self) -> None:
+        """Acknowledge a latched safety stop so the robot may drive again (this base latches none)."""
+
     @property
     def commanded(self) -> tuple[float, float]:
         """The last (v, omega) sent."""

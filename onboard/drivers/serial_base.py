@@ -126,7 +126,7 @@ class SerialMobileBase(MobileBase):
             self.check()
             if self._safety is not None:
                 self.stop()
-                raise SafetyStop(str(self._safety))
+                raise SafetyStop(str(self._safety), self._safety.cause)
             return super().drive(v, omega)
 
     def check(self) -> None:
@@ -214,7 +214,8 @@ class SerialMobileBase(MobileBase):
 
     def _latch(self, reason: str) -> None:
         if self._safety is None:
-            self._safety = SafetyStop(f"{self.where}: {reason}: wheels stopped (clear_safety() to drive again)")
+            self._safety = SafetyStop(f"{self.where}: {reason}: wheels stopped (clear_safety() to drive again)",
+                                      reason)
             log.warning("%s", self._safety)
 
     # I/O ---------------------------------------------------------------------------------------

@@ -23,6 +23,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from onboard.app import LoopSettings, NavigationOutcome, goal_query, run_mapping, run_navigation
@@ -72,8 +73,10 @@ class MissionResult:
     features: int = 0
     edges: int = 0
     waypoints: int = 0
+    skipped: int = 0
     replans: int = 0
     sweeps: int = 0
+    bumps: int = 0
     final_position_error_m: float = math.nan
     final_heading_error_deg: float = math.nan
     goal_vertex: int | None = None
@@ -97,7 +100,8 @@ class MissionResult:
             "success": self.success, "reason": self.reason, "seed": self.seed,
             "mapper": self.mapper, "navigator": self.navigator,
             "vertices": self.vertices, "features": self.features, "edges": self.edges,
-            "waypoints": self.waypoints, "replans": self.replans, "sweeps": self.sweeps,
+            "waypoints": self.waypoints, "skipped": self.skipped, "replans": self.replans, "sweeps": self.sweeps,
+            "bumps": self.bumps,
             "goal_vertex": self.goal_vertex, "path": self.path,
             "final_position_error_m": _round(self.final_position_error_m),
             "final_heading_error_deg": _round(self.final_heading_error_deg),
@@ -246,7 +250,8 @@ def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: i
     result.navigator_trajectory = rig.trajectory
     result.sim_seconds = built.sim_seconds + clock.now()
     result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
-    result.waypoints, result.replans, result.sweeps, result.path = nav.waypoints, nav.replans, nav.sweeps, nav.path
+    result.waypoints, result.skipped, result.path = nav.waypoints, nav.skipped, nav.path
+    result.replans, result.sweeps, result.bumps = nav.replans, nav.sweeps, nav.bumps
     close_enough = (result.final_position_error_m <= SUCCESS_POSITION_M
                     and result.final_heading_error_deg <= SUCCESS_HEADING_DEG)
     result.success = nav.success and close_enough
@@ -304,21 +309,36 @@ def _stats(a: np.ndarray) -> dict[str, float | None]:
     return {"median": round(float(np.median(a)), 4), "p95": round(float(np.percentile(a, 95)), 4)}
 
 
-def _campaign_mission(task: tuple[BuiltMap, str, int]) -> MissionResult:
-    built, navigator_kind, seed = task
+def _one_thread_per_worker() -> None:
+    """Campaign workers run one OpenCV thread each: ``jobs`` workers share the cores without contention."""
+    cv2.setNumThreads(1)
+
+
+def _campaign_mission(task: tuple[BuiltMap, str, int, Path | None]) -> MissionResult:
+    """One campaign mission on a copy of ``built``; a failed one keeps its logs and pictures in ``keep``."""
+    built, navigator_kind, seed, keep = task
     with tempfile.TemporaryDirectory(prefix="onboard-campaign-") as tmp:
-        result = navigate_mission(default_world(0), built, navigator_kind, seed, work=Path(tmp))
-    # pictures are not kept for campaigns: drop what does not travel between processes cheaply
+        work = Path(tmp) if keep is None else keep
+        work.mkdir(parents=True, exist_ok=True)
+        result = navigate_mission(default_world(0), built, navigator_kind, seed, work=work, keep_logs=keep is not None)
+        if keep is not None:
+            if result.success:
+                shutil.rmtree(keep)
+            else:
+                from onboard.sim.pictures import write_mission_pictures
+                write_mission_pictures(result, keep)
+    # the world, the images and the trajectories stay in the worker: only the numbers travel back
     return dataclasses.replace(result, world=None, goal_image=None, final_image=None, mapper_trajectory=[],
                                navigator_trajectory=[])
 
 
 def run_campaign(n: int, seed: int, *, jobs: int = 1, route_length_m: float | None = None,
-                 progress: Callable[[str], None] | None = None) -> CampaignResult:
+                 out_dir: Path | None = None, progress: Callable[[str], None] | None = None) -> CampaignResult:
     """``n`` random missions (random mapper, start and goal), seeded.
 
     Each robot maps the world once (the same real mapping loop as a mission); every mission then
     navigates on a fresh copy of the map its mapper built, with ``jobs`` worker processes.
+    ``out_dir``: each failed mission keeps its map, run log and pictures in ``mission-K-seed-S``.
     """
     rng = np.random.default_rng(seed)
     plan = []
@@ -330,13 +350,14 @@ def run_campaign(n: int, seed: int, *, jobs: int = 1, route_length_m: float | No
         maps = {kind: map_world(world, kind, Path(tmp) / f"{kind}.sqlite", seed=seed, route_length_m=route_length_m,
                                 progress=progress)
                 for kind in sorted({m for m, _, _ in plan})}
-        tasks = [(maps[m], nav, s) for m, nav, s in plan]
+        tasks = [(maps[m], nav, s, None if out_dir is None else out_dir / f"mission-{k + 1:03d}-seed-{s}")
+                 for k, (m, nav, s) in enumerate(plan)]
         missions: list[MissionResult] = []
         # spawn, not fork: a forked child inherits locks held by this process's threads (BLAS, faiss)
         with contextlib.ExitStack() as stack:
             results: Iterator[MissionResult]
             if jobs > 1:
-                pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(jobs))
+                pool = stack.enter_context(multiprocessing.get_context("spawn").Pool(jobs, _one_thread_per_worker))
                 results = pool.imap(_campaign_mission, tasks)
             else:
                 results = map(_campaign_mission, tasks)

@@ -17,7 +17,8 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
     assert result.success, result.reason
     assert result.final_position_error_m <= SUCCESS_POSITION_M
     assert result.final_heading_error_deg <= SUCCESS_HEADING_DEG
-    assert result.waypoints >= len(result.path)  # every waypoint of the (last) plan was reached in turn
+    # every waypoint of the (last) plan was reached, or passed because the one after it verified
+    assert result.waypoints + result.skipped >= len(result.path)
     log = read_runlog(tmp_path / "navigation.jsonl")
     assert log.ticks[0].record.event == "localized"  # global localization from the first frame
     stages = {t.record.stage for t in log.ticks}
