@@ -19,7 +19,7 @@ import re
 import shutil
 import tempfile
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -204,11 +204,13 @@ def map_world(world: World, kind: str, path: Path, *, seed: int, route_length_m:
 
 
 def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: int, *, work: Path,
-                     keep_logs: bool = False, progress: Callable[[str], None] | None = None) -> MissionResult:
+                     keep_logs: bool = False, bump_at_s: Sequence[float] = (),
+                     progress: Callable[[str], None] | None = None) -> MissionResult:
     """The navigator is shown one of the mapper's keyframe images and drives there.
 
     The map file is copied first: the goal may be inserted (paper IV-C), and missions on the same
-    built map stay independent.
+    built map stay independent. ``bump_at_s``: navigation times (s) at which the navigator's
+    bumper is pressed as if something hit it (a test of the bump recovery).
     """
     nav_cfg = robot_config(navigator_kind)
     result = MissionResult(seed, built.kind, navigator_kind, world=world, mapper_trajectory=built.trajectory)
@@ -231,6 +233,7 @@ def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: i
         shutil.copyfile(built.path, map_path)
     clock = SimClock()
     rig = SimRig("navigator", nav_cfg, world, clock, start, seed=seed + 1)
+    rig.scripted_bumps = sorted(bump_at_s)
     try:
         with Mapper.open(map_path, rig.cfg) as mapper:
             goal = goal_query(result.goal_image, built.camera, nav_cfg)
@@ -263,7 +266,7 @@ def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: i
 
 
 def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Path | None = None,
-                route_length_m: float | None = None,
+                route_length_m: float | None = None, bump_at_s: Sequence[float] = (),
                 progress: Callable[[str], None] | None = None) -> MissionResult:
     """One heterogeneous mission: map, then navigate; ``out_dir`` keeps the map, run logs, images."""
     robot_config(mapper_kind), robot_config(navigator_kind)  # bad names fail before any work
@@ -274,7 +277,7 @@ def run_mission(mapper_kind: str, navigator_kind: str, seed: int, *, out_dir: Pa
         built = map_world(world, mapper_kind, work / "map.sqlite", seed=seed, route_length_m=route_length_m,
                           runlog=work / "mapping.jsonl" if out_dir else None, progress=progress)
         return navigate_mission(world, built, navigator_kind, seed, work=work, keep_logs=out_dir is not None,
-                                progress=progress)
+                                bump_at_s=bump_at_s, progress=progress)
 
 
 @dataclass

@@ -72,6 +72,9 @@ class SimRig:
         self.radius = cfg.sim.robot_radius_m
         self._t = clock.now()
         self.bumps = 0
+        #: scripted bumps (sim times, s): the bumper is pressed for the first step past each one, as
+        #: if something had walked into the robot (hardware-in-the-loop tests of the recovery)
+        self.scripted_bumps: list[float] = []
         #: (time, true pose) after every advance: the ground-truth trajectory
         self.trajectory: list[tuple[float, Pose2D]] = [(self._t, start)]
         self.camera_model = CameraModel.from_config(cfg.camera)
@@ -108,13 +111,16 @@ class SimRig:
         before = self.sim.true_pose
         self.sim.advance(dt)
         after = self.sim.true_pose
+        scripted = bool(self.scripted_bumps) and now >= self.scripted_bumps[0]
+        if scripted:
+            self.scripted_bumps.pop(0)
         if not self.world.is_free(after.x, after.y, self.radius):
             self.sim.true_pose = before
             if self.world.is_free(before.x, before.y, self.radius):
                 self.bumps += 1
             self.sim.set_bump(left=True, right=True)
         else:
-            self.sim.set_bump(left=False, right=False)
+            self.sim.set_bump(left=scripted, right=scripted)
         self.trajectory.append((now, self.sim.true_pose))
 
     def close(self) -> None:

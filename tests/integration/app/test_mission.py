@@ -5,8 +5,10 @@ navigation loop, drivers talking the real wire protocols to the simulators."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
+from onboard.app import NavigationMode
 from onboard.runlog import read_runlog
 from onboard.sim.mission import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M, run_mission
 
@@ -24,3 +26,17 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
     stages = {t.record.stage for t in log.ticks}
     assert {"1", "2", "3", "4"} <= stages  # the four stages ran (stage 4 at the goal)
     assert log.end is not None and log.end.reason == "reached the goal view"
+
+
+def test_a_bump_backs_the_robot_away_and_it_replans_to_the_goal(tmp_path: Path) -> None:
+    result = run_mission("create", "p3at", 3, out_dir=tmp_path, route_length_m=4.0, bump_at_s=(4.0,))
+    assert result.success, result.reason
+    assert result.bumps == 1 and result.replans >= 1
+    events = [t for t in read_runlog(tmp_path / "navigation.jsonl").ticks if t.record.event]
+    names = [t.record.event for t in events]
+    k = names.index("bump")
+    assert names[k + 1] == "backed off" and "localized" in names[k + 2:]  # then global localization again
+    bump, backed = events[k], events[k + 1]
+    assert bump.t >= 4.0
+    reversed_m = math.hypot(backed.record.x - bump.record.x, backed.record.y - bump.record.y)
+    assert reversed_m >= NavigationMode.BACK_OFF_M  # by odometry, before looking again

@@ -93,8 +93,9 @@ def test_bump_stops_the_wheels_at_once_and_latches(kind: str) -> None:
         assert stop_commanded(s.sim)  # stopped from pump, before any drive call
         assert s.base.safety is not None and "bump" in str(s.base.safety)
         assert s.base.sensors().hazard == "bump"
-        with pytest.raises(SafetyStop, match="bump"):
+        with pytest.raises(SafetyStop, match="bump") as stop:
             s.base.drive(0.2, 0.0)
+        assert stop.value.cause == "bump"  # what the navigation backs away from
         s.base.clear_safety()
         s.step(1.0, v=-0.1)  # back away with the bumper still pressed
         assert s.sim.wheel_speeds[0] < 0
