@@ -126,20 +126,23 @@ def integrate(state: UnicycleState, cmd: Command, dt: float, params: UnicyclePar
     return UnicycleState(state.x + dx, state.y + dy, th1, phi)
 
 
+def pan_axis_offset(theta: float, offset_x_m: float, offset_y_m: float) -> tuple[float, float]:
+    """World-frame (dx, dy) from the robot centre to the pan axis, for heading ``theta``."""
+    c, s = math.cos(theta), math.sin(theta)
+    return c * offset_x_m - s * offset_y_m, s * offset_x_m + c * offset_y_m
+
+
 def camera_pose(state: UnicycleState, params: UnicycleParams) -> CameraPose:
     """The camera's pose in the world for a robot state (pan axis offset rotated by theta)."""
-    c, s = math.cos(state.theta), math.sin(state.theta)
-    ox, oy = params.offset_x_m, params.offset_y_m
-    return CameraPose(state.x + c * ox - s * oy, state.y + s * ox + c * oy, params.height_m,
-                      state.theta + state.phi, params.tilt_rad)
+    dx, dy = pan_axis_offset(state.theta, params.offset_x_m, params.offset_y_m)
+    return CameraPose(state.x + dx, state.y + dy, params.height_m, state.theta + state.phi, params.tilt_rad)
 
 
 def state_for_camera(x: float, y: float, yaw: float, phi: float, params: UnicycleParams) -> UnicycleState:
     """The robot state that puts the camera at ground position (x, y) with yaw ``yaw`` and pan ``phi``."""
     theta = yaw - phi
-    c, s = math.cos(theta), math.sin(theta)
-    ox, oy = params.offset_x_m, params.offset_y_m
-    return UnicycleState(x - (c * ox - s * oy), y - (s * ox + c * oy), theta, phi)
+    dx, dy = pan_axis_offset(theta, params.offset_x_m, params.offset_y_m)
+    return UnicycleState(x - dx, y - dy, theta, phi)
 
 
 def wrap_angle(a: float) -> float:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.config import MountConfig
+from onboard.control.unicycle import pan_axis_offset
 from onboard.vision.camera import CameraModel, tilt_rotation
 
 FloatArray = NDArray[np.float64]
@@ -69,10 +70,8 @@ def level_rotation(yaw: float) -> FloatArray:
 
 def pan_axis_position(x: float, y: float, theta: float, mount: MountConfig) -> FloatArray:
     """World position of the pan axis (= optical centre) of a robot at (x, y, theta)."""
-    c, s = math.cos(theta), math.sin(theta)
-    return np.array([x + c * mount.offset_x_m - s * mount.offset_y_m,
-                     y + s * mount.offset_x_m + c * mount.offset_y_m,
-                     mount.height_m])
+    dx, dy = pan_axis_offset(theta, mount.offset_x_m, mount.offset_y_m)
+    return np.array([x + dx, y + dy, mount.height_m])
 
 
 def camera_pose(x: float, y: float, theta: float, mount: MountConfig, phi: float = 0.0) -> CameraPose:
