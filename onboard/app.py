@@ -368,7 +368,7 @@ class NavigationMode:
         the overlap it needs (the next vertex along the path may not be visible yet). The last
         waypoint is the goal image itself, not its vertex: that is the view to reach.
         """
-        path = plan(self.mapper.graph, vertex, self.goal_vertex).path
+        path = plan(self.mapper.graph, vertex, self.goal_vertex, min_weight=self.control.plan_min_inliers).path
         self.outcome.path = path
         targets = [Target.of_vertex(self.mapper, v) for v in path[:-1]]
         targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
@@ -550,7 +550,12 @@ class NavigationMode:
                 and obs.inliers >= self.link_inliers)
         self.passing = self.passing + 1 if near else 0
         passed = self.passing >= self.control.settle_ticks
-        reached = self.state.done or (not target.final and (passed or self.state.stage == Stage.ALIGN_ROBOT))
+        # stage 1 or 2 timed out on a view seen well: the waypoint is where the robot stands (a
+        # keyframe of the mapper turning on the spot) and its baseline points nowhere
+        on_the_spot = (self.state.stage == Stage.TIMED_OUT and obs.inliers >= self.link_inliers
+                       and self.state.failed_in in (Stage.ROTATE_ROBOT, Stage.ALIGN_CAMERA))
+        reached = self.state.done or (not target.final and (passed or on_the_spot
+                                                            or self.state.stage == Stage.ALIGN_ROBOT))
         if reached:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
@@ -564,9 +569,8 @@ class NavigationMode:
             self._skip_visible(view, phi)
             cmd = STOP
         elif self.state.stage == Stage.TIMED_OUT:
-            # the view is there but the servo does not converge on it (typically a waypoint too
-            # close for its baseline to point anywhere): pass it if the next one verifies, else
-            # relocalize and re-plan; sweeping would only find the same view again
+            # the servo does not converge on a view it sees: pass the waypoint if the next one
+            # verifies, else relocalize and re-plan (a sweep would only find the same view again)
             log.info("%s: %s", target.label, self.state.reason)
             cmd = STOP
             event = "skip" if self._skip_visible(view, phi) else self._replan(f"{target.label} timed out")

@@ -173,6 +173,8 @@ class ControlConfig:
     settle_ticks: int = spec(3, lo=1, hi=1000, doc="a stage ends when its error stays below threshold this long")
     stage_timeout_s: float = spec(30.0, lo=0.1, hi=3600.0)
     min_matches: int = spec(12, lo=8, hi=10000, doc="fewer matches = view lost: sweep, then relocalize")
+    plan_min_inliers: int = spec(50, lo=0, hi=100000,
+                                 doc="plan over edges this strong (weaker ones only if the goal needs them); 0 = paper")
     lost_ticks: int = spec(3, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
     filter_alpha: float = spec(0.3, lo=0.01, hi=1.0, doc="EMA weight of each new epipole sample; 1 = no filter")
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")

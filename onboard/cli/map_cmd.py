@@ -216,7 +216,8 @@ def _plan(args: argparse.Namespace) -> int:
         mapper, cfg, cam = _open_readonly(args.map, args)
     with mapper:
         route = plan_views(mapper, load_frame(Path(args.start), cam), load_frame(Path(args.goal), cam),
-                           insert_goal=args.insert_goal, goal_source=Path(args.goal).name)
+                           insert_goal=args.insert_goal, goal_source=Path(args.goal).name,
+                           min_weight=cfg.control.plan_min_inliers)
         sources = [mapper.vertex(v).source for v in route.plan.path]
     doc = {"path": route.plan.path, "sources": sources, "cost": route.plan.cost}
     if args.json:

@@ -4,10 +4,16 @@ Edges of many matched features are cheap, so the path favours well-recognised pl
 enough overlap between successive waypoints for the servo (paper III-B); it is not the metric
 shortest path. A missing edge is an infinite dissimilarity: an unreachable goal is a
 :class:`PlanningError` saying which vertices are not connected.
+
+Past the paper: the sum of 1/w favours few hops, so one weak edge between views metres apart
+(32 inliers, say) costs less than six strong ones between neighbouring keyframes (~90 each), and
+the servo then has to cross those metres on a view it barely sees. ``min_weight`` plans over
+edges of at least that many inliers and takes weaker ones only where the goal needs them.
 """
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import networkx as nx
@@ -32,17 +38,27 @@ def edge_cost(a: int, b: int, data: dict[str, int]) -> float:
     return 1.0 / float(data["weight"])
 
 
-def plan(graph: AppearanceGraph, start: int, goal: int) -> Plan:
-    """Dijkstra from ``start`` to ``goal``; raises PlanningError when there is no path."""
+def plan(graph: AppearanceGraph, start: int, goal: int, *, min_weight: int = 0) -> Plan:
+    """Dijkstra from ``start`` to ``goal``; raises PlanningError when there is no path.
+
+    An edge of fewer than ``min_weight`` inliers costs 1/w plus the number of vertices, more than
+    any path of strong edges: the plan takes as few weak edges as the goal needs, none if it can.
+    """
     for name, v in (("start", start), ("goal", goal)):
         if v not in graph:
             raise PlanningError(f"{name} vertex {v} is not in the map ({len(graph)} vertices)")
+    weak_penalty = float(len(graph))
+
+    def cost(a: int, b: int, data: dict[str, int]) -> float:
+        return edge_cost(a, b, data) + (weak_penalty if data["weight"] < min_weight else 0.0)
+
     try:
-        cost, path = nx.single_source_dijkstra(graph.g, start, goal, weight=edge_cost)
+        _, path = nx.single_source_dijkstra(graph.g, start, goal, weight=cost)
     except nx.NetworkXNoPath as err:
         raise PlanningError(f"goal vertex {goal} is unreachable from vertex {start}: no chain of similar "
                             f"images joins them (the map has {graph.components()} separate parts)") from err
-    return Plan([int(v) for v in path], float(cost))
+    path = [int(v) for v in path]
+    return Plan(path, sum(edge_cost(a, b, graph.g[a][b]) for a, b in itertools.pairwise(path)))
 
 
 @dataclass(frozen=True)
@@ -55,7 +71,7 @@ class RoutePlan:
 
 
 def plan_views(mapper: Mapper, start: Frame, goal: Frame, *, insert_goal: bool = False,
-               goal_source: str = "goal", camera: CameraModel | None = None) -> RoutePlan:
+               goal_source: str = "goal", camera: CameraModel | None = None, min_weight: int = 0) -> RoutePlan:
     """Localize the current view and the goal image, then Dijkstra between their vertices.
 
     A goal image that localizes nowhere is inserted into the map first when ``insert_goal``
@@ -73,4 +89,4 @@ def plan_views(mapper: Mapper, start: Frame, goal: Frame, *, insert_goal: bool =
         there = mapper.insert(goal, goal_source, camera)
         if there.vertex is None:
             raise PlanningError(f"the goal image cannot be inserted ({there.status})")
-    return RoutePlan(here, there, plan(mapper.graph, here.vertex, there.vertex))
+    return RoutePlan(here, there, plan(mapper.graph, here.vertex, there.vertex, min_weight=min_weight))

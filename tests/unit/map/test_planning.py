@@ -44,3 +44,16 @@ def test_unreachable_and_unknown_goals_are_clear_errors() -> None:
         plan(_graph(), 0, 9)
     with pytest.raises(ValueError):
         _graph().add_edge(1, 1, 5)
+
+
+def test_min_weight_keeps_the_servo_on_strong_edges_and_falls_back_when_it_must() -> None:
+    g = _graph()
+    g.add_edge(0, 3, 40)  # the paper's cost takes this one hop (1/40 < 3/100)
+    assert plan(g, 0, 3).path == [0, 3]
+    assert plan(g, 0, 3, min_weight=50).path == [0, 1, 2, 3]
+    g.add_vertex(7, "img7")
+    g.add_edge(3, 7, 30)  # the only way to 7 is weak: taken rather than no plan, and only that one
+    p = plan(g, 0, 7, min_weight=50)
+    assert p.path == [0, 1, 2, 3, 7] and p.cost == pytest.approx(0.03 + 1 / 30)  # reported in 1/w
+    with pytest.raises(PlanningError, match="goal vertex 5 is unreachable"):
+        plan(g, 0, 5, min_weight=50)
