@@ -11,7 +11,9 @@ simulated mission):
   then servo waypoint to waypoint with the four-stage controller (paper III-B). A waypoint is
   reached when its stage 3 converges; stage 4 runs only at the goal. Recovery as in the paper:
   when the view of the waypoint is lost the camera sweeps to find it again; if that fails the
-  robot declares itself lost, localizes globally (sweeping again) and re-plans.
+  robot declares itself lost, localizes globally (sweeping again) and re-plans. Past the paper:
+  an intermediate waypoint is passed when the one after it already verifies; a servo that times
+  out on a view it sees re-plans instead of sweeping; a bump backs the robot off and re-plans.
 
 Per tick: ``grab`` (pump the devices, latest frame), ``perceive`` (SIFT, canonical coordinates),
 ``map`` or ``localize``, ``control`` (servo / teleop), ``command`` (base and pan). Motors stop on
