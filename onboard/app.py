@@ -343,6 +343,7 @@ class NavigationMode:
         self.turns = 0
         self.turn_from = 0.0
         self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
+        self.heading_waived = False  # stage 1 gave up once at the goal (see _follow)
         self.back_off_from: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, t
         self.back_off_dir = -1.0
 
@@ -462,10 +463,19 @@ class NavigationMode:
 
     def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
         """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
-        many times as a lost view may be); anything else, or a bump while backing away, ends the run."""
-        self.outcome.bumps += int(stop.cause == "bump")
-        if stop.cause != "bump" or self.phase == Phase.BACK_OFF or self.outcome.replans >= self.max_replans:
-            self._finish(False, "bumped" if stop.cause == "bump" else f"safety stop: {stop}")
+        many times as a lost view may be); anything else ends the run.
+
+        A bump while backing away re-arms and keeps backing away: the base may still be coasting
+        into the obstacle at its own deceleration, or touch another one behind; the back-off
+        ends by distance or by BACK_OFF_MAX_S either way.
+        """
+        bump = stop.cause == "bump"
+        self.outcome.bumps += int(bump)
+        if bump and self.phase == Phase.BACK_OFF:
+            self.robot.base.clear_safety()
+            return "bump"
+        if not bump or self.outcome.replans >= self.max_replans:
+            self._finish(False, "bumped" if bump else f"safety stop: {stop}")
             return "bump"
         self.robot.base.clear_safety()
         self.outcome.replans += 1
@@ -570,6 +580,15 @@ class NavigationMode:
             self.state = self.servo.initial_state()
             self._skip_visible(view, phi)
             cmd = STOP
+        elif (self.state.stage == Stage.TIMED_OUT and target.final and not self.heading_waived
+              and self.state.failed_in == Stage.ROTATE_ROBOT and obs.inliers >= self.link_inliers):
+            # stage 1 cannot settle on the goal's line: close to the goal the baseline is mostly
+            # noise. Keep the heading and go on from stage 2: stage 3 then closes the distance
+            # along the heading and stage 4 turns the robot (once per goal; next time re-plan)
+            log.info("%s: %s; keeping the heading", target.label, self.state.reason)
+            self.heading_waived = True
+            self.state = ServoState(stage=Stage.ALIGN_CAMERA)
+            cmd, event = STOP, "keep heading"
         elif self.state.stage == Stage.TIMED_OUT:
             # the servo does not converge on a view it sees: pass the waypoint if the next one
             # verifies, else relocalize and re-plan (a sweep would only find the same view again)

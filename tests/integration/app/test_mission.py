@@ -29,14 +29,15 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
 
 
 def test_a_bump_backs_the_robot_away_and_it_replans_to_the_goal(tmp_path: Path) -> None:
-    result = run_mission("create", "p3at", 3, out_dir=tmp_path, route_length_m=4.0, bump_at_s=(4.0,))
+    # the second bump comes while it backs away (coasting into the obstacle, or one behind it)
+    result = run_mission("create", "p3at", 3, out_dir=tmp_path, route_length_m=4.0, bump_at_s=(4.0, 5.0))
     assert result.success, result.reason
-    assert result.bumps == 1 and result.replans >= 1
+    assert result.bumps == 2 and result.replans == 1  # one back-off and re-plan for both
     events = [t for t in read_runlog(tmp_path / "navigation.jsonl").ticks if t.record.event]
     names = [t.record.event for t in events]
     k = names.index("bump")
-    assert names[k + 1] == "backed off" and "localized" in names[k + 2:]  # then global localization again
-    bump, backed = events[k], events[k + 1]
-    assert bump.t >= 4.0
+    assert names[k:k + 3] == ["bump", "bump", "backed off"] and "localized" in names[k + 3:]
+    bump, backed = events[k], events[k + 2]
+    assert bump.t >= 4.0 and backed.t > 5.0
     reversed_m = math.hypot(backed.record.x - bump.record.x, backed.record.y - bump.record.y)
     assert reversed_m >= NavigationMode.BACK_OFF_M  # by odometry, before looking again
