@@ -23,7 +23,6 @@ every exit path: the loop's emergency stop, its shutdown callbacks and :meth:`Ro
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -37,7 +36,7 @@ from numpy.typing import NDArray
 
 from onboard.clock import Clock
 from onboard.config import Config
-from onboard.control.observation import ServoObservation, observe
+from onboard.control.observation import ServoObservation, observe, servo_params
 from onboard.control.servo import FourStageServo, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers import open_base, open_camera, open_pan
@@ -49,7 +48,6 @@ from onboard.service import Notifier, StopOnSignals
 from onboard.teleop.source import TeleopSource
 from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor, Features, match_ratio
-from onboard.vision.geometry import RansacParams
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
 from onboard.vision.planning import plan
@@ -324,7 +322,7 @@ class NavigationMode:
         cfg = robot.cfg
         self.control = cfg.control
         # the servo keeps working down to control.min_matches inliers (a map link needs vision.min_inliers)
-        self.params = dataclasses.replace(RansacParams.from_config(cfg.vision), min_inliers=cfg.control.min_matches)
+        self.params = servo_params(cfg)
         #: inliers a view needs to count as seen well (as for a map edge): passing and skipping waypoints
         self.link_inliers = cfg.vision.min_inliers
         self.ratio = cfg.vision.ratio
