@@ -374,7 +374,7 @@ class NavigationMode:
         targets = [Target.of_vertex(self.mapper, v) for v in path[:-1]]
         targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
         self.waypoints = targets
-        self.state = self.servo.initial_state()
+        self._restart_servo()
         log.info("plan from vertex %d: %s", vertex, path)
 
     # status ------------------------------------------------------------------------------------
@@ -544,9 +544,13 @@ class NavigationMode:
             return False
         self.waypoints.pop(0)
         self.outcome.skipped += 1
-        self.passing = 0
-        self.state = self.servo.initial_state()
+        self._restart_servo()
         return True
+
+    def _restart_servo(self) -> None:
+        """A new target (or the same one found again): the servo and the passing count start over."""
+        self.state = self.servo.initial_state()
+        self.passing = 0
 
     def _follow(self, view: View, phi: float, tick: Tick) -> tuple[Command, str | None, int]:
         target = self.waypoints[0]
@@ -570,12 +574,11 @@ class NavigationMode:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
             self.vertex = target.vertex
-            self.passing = 0
             event = "waypoint"
             if not self.waypoints:
                 self._finish(True, "reached the goal view")
                 return STOP, "goal", obs.matches
-            self.state = self.servo.initial_state()
+            self._restart_servo()
             self._skip_visible(view, phi)
             cmd = STOP
         elif (self.state.stage == Stage.TIMED_OUT and target.final and not self.heading_waived
@@ -622,8 +625,7 @@ class NavigationMode:
         if found or self._skip_visible(view, phi):
             self.phase = Phase.FOLLOW
             self.sweep = None
-            self.passing = 0
-            self.state = self.servo.initial_state()
+            self._restart_servo()
             self.robot.pan.set_target(phi)
             return "found", obs.matches
         if self._sweep_advance(phi):
