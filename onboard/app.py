@@ -13,7 +13,9 @@ simulated mission):
   when the view of the waypoint is lost the camera sweeps to find it again; if that fails the
   robot declares itself lost, localizes globally (sweeping again) and re-plans. Past the paper:
   an intermediate waypoint is passed when the one after it already verifies; a servo that times
-  out on a view it sees re-plans instead of sweeping; a bump backs the robot off and re-plans.
+  out on a view it sees re-plans instead of sweeping; a bump backs the robot off and re-plans
+  around the vertex it was driving to; at the goal, a stage 1 that cannot settle (the baseline
+  is noise a few centimetres from the goal) keeps the heading.
 
 Per tick: ``grab`` (pump the devices, latest frame), ``perceive`` (SIFT, canonical coordinates),
 ``map`` or ``localize``, ``control`` (servo / teleop), ``command`` (base and pan). Motors stop on
@@ -36,7 +38,7 @@ from numpy.typing import NDArray
 
 from onboard.clock import Clock
 from onboard.config import Config
-from onboard.control.observation import ServoObservation, observe, servo_params
+from onboard.control.observation import USABLE_STATUS, ServoObservation, observe, servo_params
 from onboard.control.servo import FourStageServo, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers import open_base, open_camera, open_pan
@@ -48,7 +50,7 @@ from onboard.service import Notifier, StopOnSignals
 from onboard.teleop.source import TeleopSource
 from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor, Features, match_ratio
-from onboard.vision.localize import Query
+from onboard.vision.localize import LocalizeResult, Query
 from onboard.vision.mapping import Mapper
 from onboard.vision.planning import plan
 
@@ -227,17 +229,21 @@ class Target:
     vertex: int | None
     descriptors: NDArray[np.uint8]
     canonical: NDArray[np.float64]
+    angular_size: NDArray[np.float64]  # rad, in the camera that took the view (the scale vote)
     focal: float
     final: bool  # the goal: run stage 4 and stop there
 
     @classmethod
     def of_vertex(cls, mapper: Mapper, vertex: int, final: bool = False) -> Target:
         vf = mapper.features_of(vertex)
-        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical, vf.camera.fx, final)
+        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical,
+                   vf.camera.angular_size(vf.pixel, vf.scale), vf.camera.fx, final)
 
     @classmethod
     def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True) -> Target:
-        return cls(label, vertex, query.features.descriptors, query.canonical, query.camera.fx, final)
+        f = query.features
+        return cls(label, vertex, f.descriptors, query.canonical, query.camera.angular_size(f.xy, f.scale),
+                   query.camera.fx, final)
 
 
 class Phase(Enum):
@@ -342,8 +348,11 @@ class NavigationMode:
         self.turn_from = 0.0
         self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
         self.heading_waived = False  # stage 1 gave up once at the goal (see _follow)
-        self.back_off_from: tuple[float, float, float] = (0.0, 0.0, 0.0)  # x, y, t
+        self.back_off_from: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # x, y, theta, t
         self.back_off_dir = -1.0
+        #: vertices a bump showed the servo cannot drive to from where it was: planned around and
+        #: passed over in localization while another place verifies
+        self.avoid: set[int] = set()
 
     # set-up ------------------------------------------------------------------------------------
 
@@ -369,7 +378,8 @@ class NavigationMode:
         the overlap it needs (the next vertex along the path may not be visible yet). The last
         waypoint is the goal image itself, not its vertex: that is the view to reach.
         """
-        path = plan(self.mapper.graph, vertex, self.goal_vertex, min_weight=self.control.plan_min_inliers).path
+        path = plan(self.mapper.graph, vertex, self.goal_vertex, min_weight=self.control.plan_min_inliers,
+                    avoid=frozenset(self.avoid)).path
         self.outcome.path = path
         targets = [Target.of_vertex(self.mapper, v) for v in path[:-1]]
         targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
@@ -433,12 +443,12 @@ class NavigationMode:
         """Global localization (paper IV-B): sweep the camera, then turn the robot, until a vertex verifies."""
         res = self.mapper.localize(view.query)
         if res.ok and res.vertex is not None:
-            self.vertex = res.vertex
+            self.vertex = self._place(res)
             self.sweep = None
             self.turns = 0
             self.robot.pan.set_target(phi)
             try:
-                self._plan_from(res.vertex)
+                self._plan_from(self.vertex)
             except PlanningError as err:
                 self._finish(False, f"unreachable: {err}")
                 return "unreachable"
@@ -459,6 +469,15 @@ class NavigationMode:
             return "turn"
         return None
 
+    def _place(self, res: LocalizeResult) -> int:
+        """The vertex localized at, or the best other verified candidate when that one is avoided."""
+        assert res.vertex is not None
+        others = [c for c in res.candidates if c.vertex not in self.avoid and c.inliers >= self.link_inliers
+                  and c.status in USABLE_STATUS]
+        if res.vertex not in self.avoid or not others:
+            return res.vertex
+        return max(others, key=lambda c: c.inliers).vertex
+
     def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
         """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
         many times as a lost view may be); anything else ends the run.
@@ -475,20 +494,27 @@ class NavigationMode:
         if not bump or self.outcome.replans >= self.max_replans:
             self._finish(False, "bumped" if bump else f"safety stop: {stop}")
             return "bump"
+        if self.phase == Phase.FOLLOW and not self.waypoints[0].final and self.waypoints[0].vertex is not None:
+            self.avoid.add(self.waypoints[0].vertex)  # the servo drove into something on its way there
         self.robot.base.clear_safety()
         self.outcome.replans += 1
         pose = self.robot.base.odometry()
-        self.back_off_from = (pose.x, pose.y, t)
+        self.back_off_from = (pose.x, pose.y, pose.theta, t)
         self.back_off_dir = -1.0 if cmd.u1 >= 0.0 else 1.0  # away from what the robot drove into
         self.phase = Phase.BACK_OFF
         self.robot.pan.set_target(0.0)
         return "bump"
 
     def _back_off(self, t: float) -> tuple[Command, str | None]:
-        """Reverse BACK_OFF_M from the bump (or give up after BACK_OFF_MAX_S), then localize again."""
-        x0, y0, t0 = self.back_off_from
+        """Reverse BACK_OFF_M from the bump (or give up after BACK_OFF_MAX_S), then localize again.
+
+        Distance counts along the back-off direction only: the base coasting on towards the
+        obstacle (at its deceleration limit, its wheels turning against it) is not backing off.
+        """
+        x0, y0, theta0, t0 = self.back_off_from
         pose = self.robot.base.odometry()
-        if math.hypot(pose.x - x0, pose.y - y0) >= self.BACK_OFF_M or t - t0 >= self.BACK_OFF_MAX_S:
+        away = self.back_off_dir * ((pose.x - x0) * math.cos(theta0) + (pose.y - y0) * math.sin(theta0))
+        if away >= self.BACK_OFF_M or t - t0 >= self.BACK_OFF_MAX_S:
             self.phase = Phase.LOCALIZE
             return STOP, "backed off"
         return Command(self.back_off_dir * self.BACK_OFF_SPEED_M_S, 0.0, 0.0), None
@@ -519,13 +545,12 @@ class NavigationMode:
         self.robot.pan.set_target(sweep.target)
         return False
 
-    def _match(self, view: View, target: Target) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        ia, ib = match_ratio(view.features.descriptors, target.descriptors, self.ratio)
-        return view.query.canonical[ia], target.canonical[ib]
-
     def _observe(self, view: View, phi: float, t: float, target: Target) -> ServoObservation:
-        xa, xb = self._match(view, target)
-        return observe(xa, xb, self.robot.camera_model, phi, t, self.params, focal_b=target.focal)
+        ia, ib = match_ratio(view.features.descriptors, target.descriptors, self.ratio)
+        f = view.features
+        size = self.robot.camera_model.angular_size(f.xy[ia], f.scale[ia])
+        return observe(view.query.canonical[ia], target.canonical[ib], self.robot.camera_model, phi, t, self.params,
+                       focal_b=target.focal, log_scale=np.log(target.angular_size[ib] / size))
 
     def _seen_well(self, obs: ServoObservation) -> bool:
         """The view verifies as well as a map edge, with a baseline the servo can steer along."""
@@ -584,11 +609,13 @@ class NavigationMode:
         elif (self.state.stage == Stage.TIMED_OUT and target.final and not self.heading_waived
               and self.state.failed_in == Stage.ROTATE_ROBOT and obs.inliers >= self.link_inliers):
             # stage 1 cannot settle on the goal's line: close to the goal the baseline is mostly
-            # noise. Keep the heading and go on from stage 2: stage 3 then closes the distance
-            # along the heading and stage 4 turns the robot (once per goal; next time re-plan)
+            # noise, and with the pan axis off the robot's centre each turn moves the camera
+            # around the goal (a limit cycle). Keep the heading and go on from stage 2, with no
+            # realigning: stage 3 closes the distance along the heading and stage 4 turns the
+            # robot (once per goal; next time re-plan)
             log.info("%s: %s; keeping the heading", target.label, self.state.reason)
             self.heading_waived = True
-            self.state = ServoState(stage=Stage.ALIGN_CAMERA)
+            self.state = ServoState(stage=Stage.ALIGN_CAMERA, hold_heading=True)
             cmd, event = STOP, "keep heading"
         elif self.state.stage == Stage.TIMED_OUT:
             # the servo does not converge on a view it sees: pass the waypoint if the next one

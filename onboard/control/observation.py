@@ -43,6 +43,17 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
   This is what tells front from back in stage 3: the epipole cannot (it is the same point for a
   goal ahead or behind) and the calibrated baseline direction becomes noise near the goal,
   whereas the disparity vote stays decisive until the disparities themselves vanish.
+* ``scale_vote``: ``median(log(s_d / s_a))`` over the same inliers, ``s`` a keypoint's angular
+  size (:meth:`~onboard.vision.camera.CameraModel.angular_size`, free of intrinsics and tilt):
+  a patch's angular size goes as one over its range, so the vote is the log range ratio,
+  positive when the desired camera is nearer the scene, i.e. ahead along the optical axis.
+  Unlike ``err_pix`` it does not depend on any yaw estimate: far from a weakly seen waypoint
+  (40 inliers, 1.7 m ahead) the disparity vote, after removing a noisy yaw, flipped sign from
+  frame to frame while the scale vote stayed at +0.15 to +0.25. Its floor is a bias of up to
+  -0.06 between two robots' cameras at the same place (their images blur differently), so it
+  only speaks from about 0.3 m away. ``err_scale``: the Err_pix that vote implies for a scene
+  at one depth, ``-(sum g^2 / sum |g|) scale_vote / cos(phi)`` (the flow vote of a translation
+  ``lam`` with ``lam cos(phi) / Z = scale_vote``), so stage 3 may use it in Err_pix's place.
 """
 
 from __future__ import annotations
@@ -90,6 +101,9 @@ class ServoObservation:
     yaw_R: float = NAN  # yaw_actual - yaw_desired of TwoView.R (E's; the fitted rotation if no_baseline)
     err_pix_max: float = NAN  # the paper's max |u_a - u_d| over the inliers, px
     err_rot: float = NAN  # yaw error from the feature azimuths, px (f tan)
+    scale_vote: float = NAN  # median log angular-size ratio desired/actual (+ = desired nearer the scene)
+    scale_sigma: float = NAN  # standard error of scale_vote
+    err_scale: float = NAN  # Err_pix implied by scale_vote, px (negative = goal ahead)
 
     @property
     def usable(self) -> bool:
@@ -113,21 +127,26 @@ def servo_params(cfg: Config) -> RansacParams:
 
 
 def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraModel, phi: float, t: float,
-            params: RansacParams, *, focal_b: float | None = None, two_view: TwoView | None = None) -> ServoObservation:
+            params: RansacParams, *, focal_b: float | None = None, two_view: TwoView | None = None,
+            log_scale: NDArray[np.floating] | None = None) -> ServoObservation:
     """Error signals from matched canonical coordinates (actual ``xa``, desired ``xb``, both (N, 2)).
 
     ``camera`` is the *actual* robot's camera (its fx is the pixel unit); ``focal_b`` the desired
     camera's focal length for the geometry's pixel thresholds (default: the actual one). Rows
     with NaN (rays behind a level camera) are dropped before the estimate. Pass ``two_view`` when
-    it was already estimated on exactly these rows.
+    it was already estimated on exactly these rows. ``log_scale``: per match, the log of the
+    desired over the actual keypoint's angular size (gives ``scale_vote`` and ``err_scale``).
     """
     xa = np.asarray(xa, np.float64).reshape(-1, 2)
     xb = np.asarray(xb, np.float64).reshape(-1, 2)
-    if len(xa) != len(xb):
-        raise ValueError(f"observe: {len(xa)} actual vs {len(xb)} desired coordinates; matches come in pairs")
+    if len(xa) != len(xb) or (log_scale is not None and len(log_scale) != len(xa)):
+        raise ValueError(f"observe: {len(xa)} actual vs {len(xb)} desired coordinates"
+                         f"{'' if log_scale is None else f' and {len(log_scale)} scale ratios'}; matches come in pairs")
+    ls = None if log_scale is None else np.asarray(log_scale, np.float64).reshape(-1)
     if two_view is None:
         keep = np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1)
         xa, xb = xa[keep], xb[keep]
+        ls = None if ls is None else ls[keep]
         two_view = estimate_essential(xa, xb, params, camera.fx, focal_b)
     elif len(two_view.inlier_mask) != len(xa):
         raise ValueError("observe: two_view was estimated on other matches than xa/xb")
@@ -142,6 +161,8 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
     ud = camera.level_pixels(xb[mask])[:, 0]
     R, c, tb = two_view.R, two_view.baseline_in_a, two_view.t
     base.update(_feature_errors(ua, ud, f, phi, math.atan2(-R[0, 2], R[2, 2]) if R is not None else NAN))
+    if ls is not None:
+        base.update(_scale_errors(ls[mask], ua, f, phi))
     if two_view.status == "ok" and c is not None and tb is not None:
         base.update(_epipole_errors(c, tb, f, phi))
     return ServoObservation(**base)  # type: ignore[arg-type]
@@ -187,6 +208,21 @@ def _flow_vote(ua: NDArray[np.float64], ud: NDArray[np.float64], f: float, phi: 
     if wsum <= 0.0:
         return 0.0, 0.0
     return float(((ua - ud) * g).sum() / wsum), float((f * (1.0 + (ua / f) ** 2) * g).sum() / wsum)
+
+
+def _scale_errors(log_scale: NDArray[np.float64], ua: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:
+    """scale_vote, its standard error and the Err_pix it implies (see the module docstring)."""
+    finite = log_scale[np.isfinite(log_scale)]
+    if len(finite) < MIN_FEATURES:
+        return {}
+    vote = float(np.median(finite))
+    # median of n samples: 1.2533 sigma / sqrt(n), sigma from the MAD (1.4826 MAD)
+    sigma = 1.2533 * 1.4826 * float(np.median(np.abs(finite - vote))) / math.sqrt(len(finite))
+    g = ua * math.cos(phi) - f * math.sin(phi)
+    lever = float((g * g).sum() / max(float(np.abs(g).sum()), 1e-300))
+    cos_phi = math.cos(phi)
+    err = -lever * vote / cos_phi if abs(cos_phi) > 1e-6 else NAN
+    return {"scale_vote": vote, "scale_sigma": sigma, "err_scale": err}
 
 
 def _epipole_errors(c: NDArray[np.float64], tb: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:

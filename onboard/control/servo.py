@@ -22,9 +22,13 @@ comes from ``obs.t``. The stages, with the paper's laws and the error signals of
    camera is already at the goal position) the feature azimuth error ``err_rot`` replaces it.
 3. TRANSLATE, ``U = [-k3 Err_pix, 0, 0]``: drive along the heading. Err_pix is signed (negative
    = goal ahead, by the disparity vote of observation.py), so u1's sign says forward or
-   backward and flips by itself after an overshoot. With ``control.realign_threshold_px`` > 0,
+   backward and flips by itself after an overshoot. Far from a weakly seen waypoint that vote
+   is noise (it depends on the camera's yaw estimate); there the range ratio of the keypoints'
+   sizes (``scale_vote``, no yaw in it) overrules its sign when the two disagree, with the
+   Err_pix it implies (``err_scale``). With ``control.realign_threshold_px`` > 0,
    a goal that has left the heading line (stage 1 ended on a noisy epipole) sends the servo back
-   to stage 1, once the offset is clear of the epipole's own noise.
+   to stage 1, once the offset is clear of the epipole's own noise; not with
+   ``ServoState.hold_heading``, set by a caller that gave up on stage 1's line.
 4. ALIGN_ROBOT, the paper's ``U = [0, -k4 Err_pix, -k5 phi]`` (Err_pix = ``err_rot``, the
    rotational error): the pan moves at ``-k5 phi`` relative to the robot and the camera's world
    yaw at ``-k4 Err_pix``, i.e. the robot turns under a camera that holds the view. As in stage
@@ -86,6 +90,12 @@ ADVANCE_SPEED_M_S = 0.1
 ADVANCE_TOLERANCE_M = 1e-3
 #: an epipole error within this many standard deviations of its filtered mean counts as zero
 NOISE_SIGMAS = 3.0
+#: stage 3: the scale vote (log range ratio) overrules the disparity vote's sign beyond this
+#: magnitude (above the -0.06 bias between two robots' cameras at one place, see observation.py)
+SCALE_VOTE_MIN = 0.1
+#: ... and only while the camera looks within 45 degrees of the heading (cos phi >= 0.7): looking
+#: sideways, a move along the heading hardly changes the ranges, while the disparities say it well
+SCALE_MIN_COS = 0.7
 
 
 class Stage(IntEnum):
@@ -161,6 +171,7 @@ class ServoState:
     realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
     yaw: Average = Average()  # stage 3 / RETURN: the camera's (constant) yaw error, averaged (rad)
     realigning: bool = False  # back in stage 1 from stage 3
+    hold_heading: bool = False  # stage 3 never realigns: the caller gave up on stage 1's line
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
     advance_m: float = 0.0  # stage 4 ADVANCE leg length
     travelled_m: float = 0.0  # dead-reckoned along the ADVANCE leg
@@ -299,6 +310,8 @@ class FourStageServo:
         if obs.status == "ok" and math.isfinite(obs.yaw_R):
             yaw = yaw.add(obs.yaw_R, 0.0)  # a constant: the plain mean of every estimate
         err = obs.err_pix0 - (yaw.mean if yaw.n else 0.0) * obs.err_pix_per_yaw
+        if _scale_overrules(obs, err):
+            err = obs.err_scale
         if self.cfg.err_pix == "max":  # the paper's statistic, with the flow vote's sign
             err = math.copysign(obs.err_pix_max, err)
         return err, replace(st, yaw=yaw)
@@ -307,7 +320,7 @@ class FourStageServo:
         err, st = self._err_pix(obs, st)
         st = replace(st, error=err)
         cmd = Command(-self.cfg.k3 * st.error, 0.0, 0.0)
-        if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined:
+        if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined and not st.hold_heading:
             turn = math.atan(math.tan(obs.bearing))  # what stage 1 would turn; the held pan turns back
             line = -obs.fx * math.tan(clamp(turn, -MAX_BEARING, MAX_BEARING))
             h = st.heading.add(line, self.cfg.filter_alpha)
@@ -377,3 +390,11 @@ class FourStageServo:
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)
+
+
+def _scale_overrules(obs: ServoObservation, err: float) -> bool:
+    """The scale vote is decisive and says the other way than the disparity vote's ``err``."""
+    if not math.isfinite(obs.err_scale) or math.cos(obs.phi) < SCALE_MIN_COS:
+        return False
+    decisive = abs(obs.scale_vote) > max(SCALE_VOTE_MIN, NOISE_SIGMAS * obs.scale_sigma)
+    return decisive and err * obs.err_scale <= 0.0

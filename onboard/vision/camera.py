@@ -128,6 +128,34 @@ class CameraModel:
             return out.reshape(-1, 2).astype(np.float64)
         return np.column_stack((pts[:, 0] * self.fx + self.cx, pts[:, 1] * self.fy + self.cy))
 
+    def angular_size(self, pixels: NDArray[np.floating], size_px: NDArray[np.floating]) -> FloatArray:
+        """Angle (rad) a keypoint of diameter ``size_px`` at ``pixels`` subtends in this camera.
+
+        The local angle per pixel (geometric mean of the two image axes, distortion included)
+        times the size: unlike pixels it does not depend on the intrinsics, the tilt or where in
+        the image the keypoint lies, so one scene patch seen by two robots' cameras from the same
+        range has the same angular size, and the ratio of the two is the inverse range ratio.
+        """
+        pts = np.asarray(pixels, dtype=np.float64).reshape(-1, 2)
+        size = np.asarray(size_px, dtype=np.float64).reshape(-1)
+        if len(pts) == 0:
+            return np.zeros(0)
+        step = 1.0  # px: the angle per pixel varies slowly over one pixel
+
+        def unit_rays(p: FloatArray) -> FloatArray:
+            n = self.normalize(p)
+            rays = np.column_stack((n, np.ones(len(n))))
+            return np.asarray(rays / np.linalg.norm(rays, axis=1, keepdims=True))
+
+        r0 = unit_rays(pts)
+        per_px = []
+        for axis in (0, 1):
+            shifted = pts.copy()
+            shifted[:, axis] += step
+            cos = np.clip(np.einsum("ij,ij->i", r0, unit_rays(shifted)), -1.0, 1.0)
+            per_px.append(np.arccos(cos) / step)
+        return np.asarray(size * np.sqrt(per_px[0] * per_px[1]))
+
     # tilt correction (paper III-C) ---------------------------------------------------------------
 
     def to_canonical(self, pixels: NDArray[np.floating]) -> FloatArray:

@@ -9,6 +9,8 @@ Past the paper: the sum of 1/w favours few hops, so one weak edge between views 
 (32 inliers, say) costs less than six strong ones between neighbouring keyframes (~90 each), and
 the servo then has to cross those metres on a view it barely sees. ``min_weight`` plans over
 edges of at least that many inliers and takes weaker ones only where the goal needs them.
+``avoid`` does the same for vertices: the navigation passes those a bump showed it cannot drive
+to from where it was.
 """
 
 from __future__ import annotations
@@ -38,19 +40,23 @@ def edge_cost(a: int, b: int, data: dict[str, int]) -> float:
     return 1.0 / float(data["weight"])
 
 
-def plan(graph: AppearanceGraph, start: int, goal: int, *, min_weight: int = 0) -> Plan:
+def plan(graph: AppearanceGraph, start: int, goal: int, *, min_weight: int = 0,
+         avoid: frozenset[int] = frozenset()) -> Plan:
     """Dijkstra from ``start`` to ``goal``; raises PlanningError when there is no path.
 
     An edge of fewer than ``min_weight`` inliers costs 1/w plus the number of vertices, more than
     any path of strong edges: the plan takes as few weak edges as the goal needs, none if it can.
+    An edge into a vertex of ``avoid`` (other than start and goal) pays the same penalty.
     """
     for name, v in (("start", start), ("goal", goal)):
         if v not in graph:
             raise PlanningError(f"{name} vertex {v} is not in the map ({len(graph)} vertices)")
-    weak_penalty = float(len(graph))
+    penalty = float(len(graph))
+    avoided = avoid - {start, goal}
 
     def cost(a: int, b: int, data: dict[str, int]) -> float:
-        return edge_cost(a, b, data) + (weak_penalty if data["weight"] < min_weight else 0.0)
+        weak = data["weight"] < min_weight
+        return edge_cost(a, b, data) + penalty * (int(weak) + int(a in avoided) + int(b in avoided))
 
     try:
         _, path = nx.single_source_dijkstra(graph.g, start, goal, weight=cost)

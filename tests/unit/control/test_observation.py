@@ -24,7 +24,10 @@ def _points(rng: np.random.Generator, n: int = 400) -> np.ndarray:
     return np.column_stack((rng.uniform(3.0, 9.0, n), rng.uniform(-4.0, 4.0, n), rng.uniform(0.0, 2.5, n)))
 
 
-def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0, noise: float = 0.0):  # type: ignore[no-untyped-def]
+def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0, noise: float = 0.0,  # type: ignore[no-untyped-def]
+             scales: bool = False):
+    """``scales``: pass each point's log range ratio as its log angular-size ratio (a patch's
+    angular size goes as one over its range)."""
     rng = np.random.default_rng(seed)
     P = _points(rng)
     cam_a = replace(ACTUAL, tilt_rad=actual.tilt_rad)
@@ -32,8 +35,11 @@ def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0,
     pa, sa = project(P, actual, cam_a)
     pd, sd = project(P, desired, cam_d)
     both = sa & sd
+    ranges = [np.linalg.norm(P[both] - [c.x, c.y, c.height_m], axis=1) for c in (actual, desired)]
+    log_scale = np.log(ranges[0] / ranges[1]) if scales else None
     pa, pd = pa[both] + rng.normal(0, noise, (both.sum(), 2)), pd[both] + rng.normal(0, noise, (both.sum(), 2))
-    return observe(cam_a.to_canonical(pa), cam_d.to_canonical(pd), cam_a, phi, 1.25, PARAMS, focal_b=cam_d.fx)
+    return observe(cam_a.to_canonical(pa), cam_d.to_canonical(pd), cam_a, phi, 1.25, PARAMS, focal_b=cam_d.fx,
+                   log_scale=log_scale)
 
 
 def _truth(actual: CameraPose, desired: CameraPose) -> tuple[float, float]:
@@ -85,6 +91,25 @@ def test_err_pix_is_negative_with_the_goal_ahead_positive_behind(phi_deg: float)
         assert math.copysign(1.0, obs.err_pix) == sign
         assert abs(obs.err_pix) > 3.0
         assert obs.err_pix_max >= abs(obs.err_pix)
+
+
+@pytest.mark.parametrize("phi_deg", [0.0, 30.0])
+def test_scale_vote_says_ahead_or_behind_and_implies_the_err_pix_of_the_move(phi_deg: float) -> None:
+    """The goal 1 m ahead or behind along the heading: the range ratio's vote and its Err_pix."""
+    phi = math.radians(phi_deg)
+    yaw = 0.1
+    heading = yaw - phi
+    for dist, sign in ((1.0, -1), (-1.0, 1)):
+        desired = CameraPose(0.0, 0.0, 0.6, yaw, 0.0)
+        actual = CameraPose(-dist * math.cos(heading), -dist * math.sin(heading), 0.3, yaw, 0.0)
+        obs = _observe(actual, desired, phi, scales=True)
+        assert math.copysign(1.0, obs.scale_vote) == -sign and abs(obs.scale_vote) > 0.1
+        assert obs.scale_sigma < 0.1 * abs(obs.scale_vote)
+        # one depth stands for a scene 3-9 m deep: the same sign and size as the disparity vote
+        assert math.copysign(1.0, obs.err_scale) == sign
+        assert 0.5 < obs.err_scale / obs.err_pix < 2.0
+    no_scales = _observe(actual, desired, phi)
+    assert math.isnan(no_scales.scale_vote) and math.isnan(no_scales.err_scale)
 
 
 def test_err_pix_shrinks_to_zero_at_the_goal_despite_height_and_tilt() -> None:

@@ -126,6 +126,32 @@ def test_stage3_returns_to_stage1_when_the_goal_leaves_the_heading_line() -> Non
         Stage.TRANSLATE  # off by default (the paper)
 
 
+@pytest.mark.parametrize("vote, sigma, phi_deg, forward", [
+    (0.2, 0.02, 0.0, True),     # the desired view is nearer the scene: ahead, whatever the disparities say
+    (0.05, 0.01, 0.0, False),   # within the cameras' bias: the disparity vote keeps the say
+    (0.2, 0.1, 0.0, False),     # not clear of its own noise
+    (0.2, 0.02, 70.0, False),   # looking sideways: a move along the heading hardly changes the ranges
+])
+def test_stage3_a_decisive_scale_vote_overrules_the_disparity_votes_sign(vote: float, sigma: float, phi_deg: float,
+                                                                         forward: bool) -> None:
+    phi = math.radians(phi_deg)
+    err_scale = -100.0 * vote / math.cos(phi)
+    o = obs(err_pix=0.5, phi=phi, scale_vote=vote, scale_sigma=sigma, err_scale=err_scale)  # disparities: behind
+    cmd, state = servo().step(o, in_stage(Stage.TRANSLATE))
+    assert (cmd.u1 > 0) == forward
+    assert state.error == pytest.approx(err_scale if forward else 0.5)
+    agree = obs(err_pix=-0.5, scale_vote=vote, scale_sigma=sigma, err_scale=-100.0 * vote)
+    assert servo().step(agree, in_stage(Stage.TRANSLATE))[1].error == pytest.approx(-0.5)  # same sign: kept
+
+
+def test_stage3_holding_the_heading_never_returns_to_stage1() -> None:
+    s = servo(realign_threshold_px=10.0)
+    state = in_stage(Stage.TRANSLATE, hold_heading=True)
+    for k in range(6):
+        _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(4.0)), state)  # e_au 21 px
+    assert state.stage == Stage.TRANSLATE and state.hold_heading
+
+
 def test_stage3_without_align_robot_ends_the_servo() -> None:
     s = servo(align_robot=False)
     state = in_stage(Stage.TRANSLATE)

@@ -57,3 +57,13 @@ def test_min_weight_keeps_the_servo_on_strong_edges_and_falls_back_when_it_must(
     assert p.path == [0, 1, 2, 3, 7] and p.cost == pytest.approx(0.03 + 1 / 30)  # reported in 1/w
     with pytest.raises(PlanningError, match="goal vertex 5 is unreachable"):
         plan(g, 0, 5, min_weight=50)
+
+
+def test_avoided_vertices_are_planned_around_and_crossed_only_when_the_goal_needs_them() -> None:
+    g = _graph()
+    assert plan(g, 0, 3, avoid=frozenset({1})).path == [0, 3]  # the weak shortcut rather than vertex 1
+    g.add_vertex(7, "img7")
+    g.add_edge(3, 7, 100)
+    p = plan(g, 0, 7, avoid=frozenset({3}))  # the only way to 7 is through 3: taken, cost still in 1/w
+    assert p.path == [0, 1, 2, 3, 7] and p.cost == pytest.approx(0.04)
+    assert plan(g, 0, 3, avoid=frozenset({0, 3})).path == [0, 1, 2, 3]  # start and goal are never avoided

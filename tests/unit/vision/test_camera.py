@@ -84,3 +84,29 @@ def test_intrinsics_string() -> None:
     assert (cam.fx, cam.fy, cam.cx, cam.cy, cam.width) == (535.4, 539.2, 320.1, 247.6, 640)
     with pytest.raises(ValueError, match="FX,FY,CX,CY"):
         CameraModel.from_string("1,2,3")
+
+
+@pytest.mark.parametrize("camera", [
+    CameraModel(300.0, 300.0, 160.0, 120.0),
+    CameraModel(255.0, 256.0, 157.5, 123.0, tilt_rad=math.radians(10.0), distortion=(-0.12, 0.04, 0.0, 0.0, 0.0)),
+])
+def test_angular_size_is_the_angle_a_keypoint_subtends(camera: CameraModel) -> None:
+    """A small square patch 0.5 degree on a side, anywhere in view: with its image's size (the
+    square root of its pixel area, as for a round keypoint) the angular size is 0.5 degree,
+    distortion and tilt included."""
+    rng = np.random.default_rng(4)
+    angle = math.radians(0.5)
+    for _ in range(20):
+        az, el = rng.uniform(-0.4, 0.4), rng.uniform(-0.3, 0.3)
+        d = np.array([math.sin(az) * math.cos(el), -math.sin(el), math.cos(az) * math.cos(el)])
+        e1 = np.cross(d, [0.0, 1.0, 0.0])
+        e1 /= np.linalg.norm(e1)
+        e2 = np.cross(d, e1)
+        half = math.tan(angle / 2.0)
+        corners = np.array([d + half * (a * e1 + b * e2) for a, b in ((-1, -1), (1, -1), (1, 1), (-1, 1))])
+        px, front = camera.project_camera_points(corners * 3.0)
+        assert front.all()
+        x, y = px[:, 0], px[:, 1]
+        area = 0.5 * abs(float(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1))))
+        centre = camera.project_camera_points(d[None, :] * 3.0)[0]
+        assert camera.angular_size(centre, np.array([math.sqrt(area)]))[0] == pytest.approx(angle, rel=0.01)
