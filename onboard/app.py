@@ -300,6 +300,8 @@ class NavigationOutcome:
     #: intermediate waypoints passed without servoing to them: the one after already verified
     skipped: int = 0
     bumps: int = 0
+    #: vertices a bump showed the servo cannot drive to from where it was (planned around)
+    avoided: list[int] = field(default_factory=list)
     path: list[int] = field(default_factory=list)
 
 
@@ -351,7 +353,7 @@ class NavigationMode:
         self.back_off_from: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # x, y, theta, t
         self.back_off_dir = -1.0
         #: vertices a bump showed the servo cannot drive to from where it was: planned around and
-        #: passed over in localization while another place verifies
+        #: passed over in localization (outcome.avoided lists them in order)
         self.avoid: set[int] = set()
 
     # set-up ------------------------------------------------------------------------------------
@@ -442,8 +444,9 @@ class NavigationMode:
     def _localize(self, view: View, phi: float) -> str | None:
         """Global localization (paper IV-B): sweep the camera, then turn the robot, until a vertex verifies."""
         res = self.mapper.localize(view.query)
-        if res.ok and res.vertex is not None:
-            self.vertex = self._place(res)
+        place = self._place(res)
+        if place is not None:
+            self.vertex = place
             self.sweep = None
             self.turns = 0
             self.robot.pan.set_target(phi)
@@ -460,7 +463,8 @@ class NavigationMode:
         if self._sweep_advance(phi):
             self.sweep = None
             if self.turns >= self.TURNS:
-                self._finish(False, f"lost: no place in the map verifies from here ({res.status})")
+                why = "only places a bump led away from" if res.ok else res.status
+                self._finish(False, f"lost: no place in the map verifies from here ({why})")
                 return "lost"
             self.turns += 1
             self.turn_from = self.robot.base.odometry().theta
@@ -469,14 +473,19 @@ class NavigationMode:
             return "turn"
         return None
 
-    def _place(self, res: LocalizeResult) -> int:
-        """The vertex localized at, or the best other verified candidate when that one is avoided."""
-        assert res.vertex is not None
+    def _place(self, res: LocalizeResult) -> int | None:
+        """The vertex localized at, or the best other verified candidate when that one is avoided.
+
+        None when nothing verifies, or only avoided vertices do: the servo drove into something on
+        its way to those from here, so the robot looks on (sweeps, turns) for another place.
+        """
+        if not res.ok or res.vertex is None:
+            return None
+        if res.vertex not in self.avoid:
+            return res.vertex
         others = [c for c in res.candidates if c.vertex not in self.avoid and c.inliers >= self.link_inliers
                   and c.status in USABLE_STATUS]
-        if res.vertex not in self.avoid or not others:
-            return res.vertex
-        return max(others, key=lambda c: c.inliers).vertex
+        return max(others, key=lambda c: c.inliers).vertex if others else None
 
     def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
         """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
@@ -494,8 +503,10 @@ class NavigationMode:
         if not bump or self.outcome.replans >= self.max_replans:
             self._finish(False, "bumped" if bump else f"safety stop: {stop}")
             return "bump"
-        if self.phase == Phase.FOLLOW and not self.waypoints[0].final and self.waypoints[0].vertex is not None:
-            self.avoid.add(self.waypoints[0].vertex)  # the servo drove into something on its way there
+        target = self.waypoints[0] if self.phase == Phase.FOLLOW else None
+        if target is not None and not target.final and target.vertex is not None and target.vertex not in self.avoid:
+            self.avoid.add(target.vertex)  # the servo drove into something on its way there
+            self.outcome.avoided.append(target.vertex)
         self.robot.base.clear_safety()
         self.outcome.replans += 1
         pose = self.robot.base.odometry()

@@ -72,15 +72,11 @@ class MissionResult:
     vertices: int = 0
     features: int = 0
     edges: int = 0
-    waypoints: int = 0
-    skipped: int = 0
-    replans: int = 0
-    sweeps: int = 0
-    bumps: int = 0
+    #: the navigation's own account (waypoints, skips, re-plans, sweeps, bumps, the last plan)
+    navigation: NavigationOutcome = field(default_factory=NavigationOutcome)
     final_position_error_m: float = math.nan
     final_heading_error_deg: float = math.nan
     goal_vertex: int | None = None
-    path: list[int] = field(default_factory=list)
     sim_seconds: float = 0.0
     wall_seconds: float = 0.0
     mapping_wall_seconds: float = 0.0
@@ -96,13 +92,13 @@ class MissionResult:
     navigation_runlog: Path | None = None
 
     def summary(self) -> dict[str, object]:
+        nav = dataclasses.asdict(self.navigation)
+        del nav["success"], nav["reason"]  # the mission's verdict (below) also checks the final pose
         return {
             "success": self.success, "reason": self.reason, "seed": self.seed,
             "mapper": self.mapper, "navigator": self.navigator,
             "vertices": self.vertices, "features": self.features, "edges": self.edges,
-            "waypoints": self.waypoints, "skipped": self.skipped, "replans": self.replans, "sweeps": self.sweeps,
-            "bumps": self.bumps,
-            "goal_vertex": self.goal_vertex, "path": self.path,
+            **nav, "goal_vertex": self.goal_vertex,
             "final_position_error_m": _round(self.final_position_error_m),
             "final_heading_error_deg": _round(self.final_heading_error_deg),
             "sim_seconds": round(self.sim_seconds, 2), "wall_seconds": round(self.wall_seconds, 2),
@@ -253,8 +249,7 @@ def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: i
     result.navigator_trajectory = rig.trajectory
     result.sim_seconds = built.sim_seconds + clock.now()
     result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
-    result.waypoints, result.skipped, result.path = nav.waypoints, nav.skipped, nav.path
-    result.replans, result.sweeps, result.bumps = nav.replans, nav.sweeps, nav.bumps
+    result.navigation = nav
     close_enough = (result.final_position_error_m <= SUCCESS_POSITION_M
                     and result.final_heading_error_deg <= SUCCESS_HEADING_DEG)
     result.success = nav.success and close_enough

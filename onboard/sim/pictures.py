@@ -30,7 +30,7 @@ def top_down(result: MissionResult, edges: list[tuple[int, int, int]] | None = N
         if a in pos and b in pos:
             cv2.line(canvas.image, canvas.px(*pos[a]), canvas.px(*pos[b]), EDGE_COLOUR, 1, cv2.LINE_AA)
     for v, (x, y) in pos.items():
-        canvas.point(x, y, MAPPER_COLOUR, 3, str(v) if v in result.path else "")
+        canvas.point(x, y, MAPPER_COLOUR, 3, str(v) if v in result.navigation.path else "")
     canvas.path([(p.x, p.y) for _, p in result.mapper_trajectory], MAPPER_COLOUR, 1)
     canvas.path([(p.x, p.y) for _, p in result.navigator_trajectory], NAVIGATOR_COLOUR, 2)
     if result.navigator_trajectory:

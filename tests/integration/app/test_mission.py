@@ -20,7 +20,8 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
     assert result.final_position_error_m <= SUCCESS_POSITION_M
     assert result.final_heading_error_deg <= SUCCESS_HEADING_DEG
     # every waypoint of the (last) plan was reached, or passed because the one after it verified
-    assert result.waypoints + result.skipped >= len(result.path)
+    nav = result.navigation
+    assert nav.waypoints + nav.skipped >= len(nav.path)
     log = read_runlog(tmp_path / "navigation.jsonl")
     assert log.ticks[0].record.event == "localized"  # global localization from the first frame
     stages = {t.record.stage for t in log.ticks}
@@ -32,7 +33,8 @@ def test_a_bump_backs_the_robot_away_and_it_replans_to_the_goal(tmp_path: Path) 
     # the second bump comes while it backs away (coasting into the obstacle, or one behind it)
     result = run_mission("create", "p3at", 3, out_dir=tmp_path, route_length_m=4.0, bump_at_s=(4.0, 5.0))
     assert result.success, result.reason
-    assert result.bumps == 2 and result.replans == 1  # one back-off and re-plan for both
+    nav = result.navigation
+    assert nav.bumps == 2 and nav.replans == 1  # one back-off and re-plan for both
     events = [t for t in read_runlog(tmp_path / "navigation.jsonl").ticks if t.record.event]
     names = [t.record.event for t in events]
     k = names.index("bump")
