@@ -42,7 +42,8 @@ from onboard.control.observation import USABLE_STATUS, ServoObservation, observe
 from onboard.control.servo import FourStageServo, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers import open_base, open_camera, open_pan
-from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
+from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit, Pose2D
+from onboard.drivers.odometry import relative_pose
 from onboard.errors import DriverError, PlanningError, SafetyStop
 from onboard.loop import Loop, LoopReport, Tick
 from onboard.runlog import RunHeader, RunLogWriter, TickRecord
@@ -350,8 +351,9 @@ class NavigationMode:
         self.turn_from = 0.0
         self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
         self.heading_waived = False  # stage 1 gave up once at the goal (see _follow)
-        self.back_off_from: tuple[float, float, float, float] = (0.0, 0.0, 0.0, 0.0)  # x, y, theta, t
+        self.back_off_from: tuple[Pose2D, float] = (Pose2D(), 0.0)  # odometry pose and time of the bump
         self.back_off_dir = -1.0
+        self.last_pose = robot.base.odometry()  # at the end of the previous tick: which way the base moves
         #: vertices a bump showed the servo cannot drive to from where it was: planned around and
         #: passed over in localization (outcome.avoided lists them in order)
         self.avoid: set[int] = set()
@@ -433,11 +435,13 @@ class NavigationMode:
             elif self.phase == Phase.FOLLOW:
                 robot.pan.set_rate(cmd.u3, tick.period)
         obs = self.last_obs
+        self.last_pose = robot.base.odometry()
         return TickRecord(
             stage=str(int(self.state.stage)) if self.phase == Phase.FOLLOW else self.phase.value,
             e_au=_finite(obs.e_au) if obs else None, e_du=_finite(obs.e_du) if obs else None,
             Err_pix=_finite(obs.err_pix) if obs else None, phi=phi, u1=cmd.u1, u2=cmd.u2, u3=cmd.u3,
-            vertex=self.vertex, matches=matches, event=event, **odometry_record(robot))
+            vertex=self.vertex, matches=matches, event=event, x=self.last_pose.x, y=self.last_pose.y,
+            theta=self.last_pose.theta)
 
     # phases --------------------------------------------------------------------------------------
 
@@ -510,8 +514,12 @@ class NavigationMode:
         self.robot.base.clear_safety()
         self.outcome.replans += 1
         pose = self.robot.base.odometry()
-        self.back_off_from = (pose.x, pose.y, pose.theta, t)
-        self.back_off_dir = -1.0 if cmd.u1 >= 0.0 else 1.0  # away from what the robot drove into
+        self.back_off_from = (pose, t)
+        # away from what the robot drove into: the way the base was moving, which after a reversed
+        # command is still the old way for a while (its acceleration ramp); the command's if it stood
+        along = relative_pose(self.last_pose, pose).x
+        moving_forward = along > 1e-3 or (abs(along) <= 1e-3 and cmd.u1 >= 0.0)
+        self.back_off_dir = -1.0 if moving_forward else 1.0
         self.phase = Phase.BACK_OFF
         self.robot.pan.set_target(0.0)
         return "bump"
@@ -522,9 +530,8 @@ class NavigationMode:
         Distance counts along the back-off direction only: the base coasting on towards the
         obstacle (at its deceleration limit, its wheels turning against it) is not backing off.
         """
-        x0, y0, theta0, t0 = self.back_off_from
-        pose = self.robot.base.odometry()
-        away = self.back_off_dir * ((pose.x - x0) * math.cos(theta0) + (pose.y - y0) * math.sin(theta0))
+        start, t0 = self.back_off_from
+        away = self.back_off_dir * relative_pose(start, self.robot.base.odometry()).x
         if away >= self.BACK_OFF_M or t - t0 >= self.BACK_OFF_MAX_S:
             self.phase = Phase.LOCALIZE
             return STOP, "backed off"

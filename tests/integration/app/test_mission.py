@@ -9,7 +9,7 @@ import math
 from pathlib import Path
 
 from onboard.app import NavigationMode
-from onboard.runlog import read_runlog
+from onboard.runlog import TickRecord, read_runlog
 from onboard.sim.mission import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M, run_mission
 
 
@@ -35,11 +35,23 @@ def test_a_bump_backs_the_robot_away_and_it_replans_to_the_goal(tmp_path: Path) 
     assert result.success, result.reason
     nav = result.navigation
     assert nav.bumps == 2 and nav.replans == 1  # one back-off and re-plan for both
-    events = [t for t in read_runlog(tmp_path / "navigation.jsonl").ticks if t.record.event]
+    ticks = read_runlog(tmp_path / "navigation.jsonl").ticks
+    events = [t for t in ticks if t.record.event]
     names = [t.record.event for t in events]
     k = names.index("bump")
     assert names[k:k + 3] == ["bump", "bump", "backed off"] and "localized" in names[k + 3:]
     bump, backed = events[k], events[k + 2]
     assert bump.t >= 4.0 and backed.t > 5.0
-    reversed_m = math.hypot(backed.record.x - bump.record.x, backed.record.y - bump.record.y)
-    assert reversed_m >= NavigationMode.BACK_OFF_M  # by odometry, before looking again
+    before = ticks[ticks.index(bump) - 1].record
+
+    def along(a: TickRecord, b: TickRecord) -> float:  # odometry travel from a to b along a's heading
+        assert a.x is not None and a.y is not None and a.theta is not None and b.x is not None and b.y is not None
+        return (b.x - a.x) * math.cos(a.theta) + (b.y - a.y) * math.sin(a.theta)
+
+    moving = along(before, bump.record)
+    assert bump.record.u1 is not None
+    forward = moving > 1e-3 or (abs(moving) <= 1e-3 and bump.record.u1 >= 0.0)  # its motion, else its command
+    away = along(bump.record, backed.record)
+    # back against that, at least BACK_OFF_M by odometry, before looking again
+    assert (away < 0.0) == forward
+    assert abs(away) >= NavigationMode.BACK_OFF_M
