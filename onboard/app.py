@@ -164,8 +164,7 @@ def drive(robot: Robot, v: float, omega: float) -> SafetyStop | None:
     return None
 
 
-def odometry_record(robot: Robot) -> dict[str, float]:
-    pose = robot.base.odometry()
+def odometry_record(pose: Pose2D) -> dict[str, float]:
     return {"x": pose.x, "y": pose.y, "theta": pose.theta}
 
 
@@ -215,7 +214,7 @@ class MappingMode:
                     robot.base.clear_safety()
             robot.pan.set_target(0.0)
         return TickRecord(stage="map", vertex=self.vertex, matches=res.matched, u1=v, u2=w, u3=0.0,
-                          phi=robot.pan.angle(), event=event, **odometry_record(robot))
+                          phi=robot.pan.angle(), event=event, **odometry_record(robot.base.odometry()))
 
 
 # --------------------------------------------------------------------------------------------
@@ -237,8 +236,7 @@ class Target:
     @classmethod
     def of_vertex(cls, mapper: Mapper, vertex: int, final: bool = False) -> Target:
         vf = mapper.features_of(vertex)
-        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical,
-                   vf.camera.angular_size(vf.pixel, vf.scale), vf.camera.fx, final)
+        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical, vf.angular_size, vf.camera.fx, final)
 
     @classmethod
     def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True) -> Target:
@@ -440,8 +438,7 @@ class NavigationMode:
             stage=str(int(self.state.stage)) if self.phase == Phase.FOLLOW else self.phase.value,
             e_au=_finite(obs.e_au) if obs else None, e_du=_finite(obs.e_du) if obs else None,
             Err_pix=_finite(obs.err_pix) if obs else None, phi=phi, u1=cmd.u1, u2=cmd.u2, u3=cmd.u3,
-            vertex=self.vertex, matches=matches, event=event, x=self.last_pose.x, y=self.last_pose.y,
-            theta=self.last_pose.theta)
+            vertex=self.vertex, matches=matches, event=event, **odometry_record(self.last_pose))
 
     # phases --------------------------------------------------------------------------------------
 

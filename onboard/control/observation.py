@@ -218,9 +218,9 @@ def _scale_errors(log_scale: NDArray[np.float64], ua: NDArray[np.float64], f: fl
     vote = float(np.median(finite))
     # median of n samples: 1.2533 sigma / sqrt(n), sigma from the MAD (1.4826 MAD)
     sigma = 1.2533 * 1.4826 * float(np.median(np.abs(finite - vote))) / math.sqrt(len(finite))
-    g = ua * math.cos(phi) - f * math.sin(phi)
-    lever = float((g * g).sum() / max(float(np.abs(g).sum()), 1e-300))
     cos_phi = math.cos(phi)
+    g = ua * cos_phi - f * math.sin(phi)
+    lever = float((g * g).sum() / max(float(np.abs(g).sum()), 1e-300))
     err = -lever * vote / cos_phi if abs(cos_phi) > 1e-6 else NAN
     return {"scale_vote": vote, "scale_sigma": sigma, "err_scale": err}
 

@@ -17,6 +17,7 @@ Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, 
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import time
 from collections import OrderedDict
@@ -65,6 +66,11 @@ class VertexFeatures:
 
     def __len__(self) -> int:
         return len(self.feature)
+
+    @functools.cached_property
+    def angular_size(self) -> NDArray[np.float64]:
+        """Each appearance's angular size in the vertex's camera (rad; the servo's scale vote)."""
+        return self.camera.angular_size(self.pixel, self.scale)
 
 
 def map_settings(vision: VisionConfig, map_cfg: MapConfig) -> dict[str, Any]:
