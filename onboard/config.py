@@ -150,6 +150,8 @@ class VisionConfig:
     ransac_max_iters: int = spec(2000, lo=10, hi=1000000)
     min_inliers: int = spec(20, lo=8, hi=100000, doc="a localization or an edge needs this many")
     max_candidates: int = spec(3, lo=1, hi=100, doc="top-voted vertices verified by RANSAC")
+    planar_motion_deg: float = spec(5.0, lo=0.0, hi=90.0,
+                                    doc="robots on one floor: an E tilting the vertical more ranks lower; 0 = off")
     keyframe: KeyframeConfig = section(KeyframeConfig)
 
 

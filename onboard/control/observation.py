@@ -115,6 +115,11 @@ class ServoObservation:
         return self.status == "ok" and self.horizontal_baseline >= MIN_HORIZONTAL_BASELINE
 
     @property
+    def full_yaw_error(self) -> float:
+        """The yaw error over the whole circle: TwoView.R's, else the epipoles' (modulo pi)."""
+        return self.yaw_R if math.isfinite(self.yaw_R) else self.yaw_error
+
+    @property
     def e_diff(self) -> float:
         """Stage 2's error e_au - e_du in its angular form f tan(yaw_error) (px)."""
         return self.fx * math.tan(self.yaw_error)

@@ -259,7 +259,7 @@ class FourStageServo:
         if self.cfg.hold_camera_stage1:
             # the camera holds still: the goal's line, seen from its axis, is constant
             avg = st.filtered.add(math.atan(math.tan(obs.bearing - obs.phi)), a, math.pi / 2)
-            end = self._choose_end(avg.mean, obs.yaw_error, st.line_end)
+            end = self._choose_end(avg.mean, obs.full_yaw_error, st.line_end)
             target = wrap_angle(end + obs.phi)
         else:  # the paper: the nearest zero of e_au, the camera turning with the robot
             avg = st.filtered.add(math.atan(math.tan(obs.bearing)), a, math.pi / 2)
@@ -273,7 +273,10 @@ class FourStageServo:
         """Which end of the goal's line (camera-frame angle ``line`` or ``line + pi``) the heading takes.
 
         The one that leaves the smaller final pan: heading at camera angle ``e`` leaves the pan
-        ``-yaw_error - e`` once stage 2 has turned the camera to the desired yaw. Whether the goal
+        ``-yaw_error - e`` once stage 2 has turned the camera to the desired yaw. ``yaw_error`` is
+        the whole angle (TwoView.R's): the epipoles' one, modulo pi, takes a desired camera that
+        looks back at this one for one that looks the same way, and picks the end that leaves
+        the camera facing away from the goal's view. Whether the goal
         lies ahead or behind along it is stage 3's business (its disparity vote): the calibrated
         baseline's sign flips on noisy frames, the line does not. Hysteresis keeps the choice.
         """

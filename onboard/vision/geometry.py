@@ -11,6 +11,15 @@ Two estimators:
   normalized coordinates in, the 5-point solver inside OpenCV's RANSAC/MAGSAC, the essential
   matrix E, its decomposition (R, t) with cheirality, hence the *direction* of the desired
   camera, which the epipole alone cannot give (stage 3 needs front vs back).
+  A scene that one plane dominates (a single wall in view) leaves E two-fold ambiguous: the
+  plane's homography decomposes into two motions that explain the plane's points equally well,
+  and RANSAC returns either from frame to frame. Both decompositions are therefore scored
+  (:func:`_planar_alternatives`). Points off the plane then decide; where there are none, robots
+  on one floor still do: the canonical views of two of them differ by a yaw about the vertical
+  (and a translation), so with ``RansacParams.planar_motion_deg`` a candidate whose rotation
+  tilts the vertical by more than that ranks below one that does not (the wrong decomposition
+  tilted it 6-9 degrees for the Create on the P3-AT's map and in the tests, the right one under
+  1 degree).
 * :func:`estimate_fundamental` (uncalibrated): pixels in, the 7/8-point solver inside RANSAC,
   F. On the real TUM pairs E was several times more accurate (see the geometry tests and the
   issue note), so it is only used when the intrinsics are unknown.
@@ -41,6 +50,12 @@ MIN_MATCHES = 8
 INFINITY_EPS = 1e-6
 #: rounds of (Levenberg-Marquardt polish on the inliers, re-decide the inliers)
 REFINE_ROUNDS = 2
+#: one homography explaining this share of E's inliers makes the scene planar (E ambiguous)
+PLANAR_SHARE = 0.9
+#: RANSAC rounds of that homography test: a share >= PLANAR_SHARE needs 17 for 99.9 %
+PLANAR_MAX_ITERS = 50
+#: a homography decomposition this close (deg) to the RANSAC candidate's rotation is that motion
+SAME_MOTION_DEG = 2.0
 
 
 @dataclass(frozen=True)
@@ -52,11 +67,12 @@ class RansacParams:
     confidence: float = 0.999
     max_iters: int = 2000
     min_inliers: int = 20
+    planar_motion_deg: float = 0.0  # > 0: rotations tilting the vertical by more rank lower (see module doc)
 
     @classmethod
     def from_config(cls, vision: VisionConfig) -> RansacParams:
         return cls(vision.ransac_method, vision.ransac_threshold_px, vision.ransac_confidence,
-                   vision.ransac_max_iters, vision.min_inliers)
+                   vision.ransac_max_iters, vision.min_inliers, vision.planar_motion_deg)
 
     @property
     def cv_method(self) -> int:
@@ -158,13 +174,57 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
     if E is None or E.shape[0] < 3 or not np.all(np.isfinite(E)):
         return _with_baseline_check(TwoView("ransac_failed", n, inlier_mask=np.zeros(n, bool)), xa, xb, params,
                                     np.sqrt(focal_a * focal_b))
-    best: TwoView | None = None
-    for k in range(E.shape[0] // 3):  # the 5-point solver can return several candidates
-        cand = _essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b, refine)
-        if best is None or cand.inliers > best.inliers:
-            best = cand
-    assert best is not None
+    # the 5-point solver can return several candidates
+    cands = [_essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b, refine)
+             for k in range(E.shape[0] // 3)]
+    best = max(cands, key=lambda tv: _rank(tv, params))
+    cands += _planar_alternatives(best, xa, xb, params, focal_a, focal_b, refine)
+    best = max(cands, key=lambda tv: _rank(tv, params))
     return _with_baseline_check(best, xa, xb, params, np.sqrt(focal_a * focal_b))
+
+
+def vertical_tilt_deg(R: FloatArray) -> float:
+    """Angle (deg) by which R tilts the vertical axis (camera y): 0 for a pure yaw."""
+    return float(np.degrees(np.arccos(np.clip(R[1, 1], -1.0, 1.0))))
+
+
+def _rank(tv: TwoView, params: RansacParams) -> tuple[bool, int]:
+    """Candidates order by (a floor-bound motion when ``planar_motion_deg`` is set, inliers)."""
+    tol = params.planar_motion_deg
+    return tol <= 0.0 or (tv.R is not None and vertical_tilt_deg(tv.R) <= tol), tv.inliers
+
+
+def _planar_alternatives(best: TwoView, xa: FloatArray, xb: FloatArray, params: RansacParams,
+                         focal_a: float, focal_b: float, refine: bool) -> list[TwoView]:
+    """When one homography explains E's inliers, the candidates of its decompositions (module doc)."""
+    if best.matrix is None:
+        return []
+    use = symmetric_epipolar_distance(best.matrix, xa, xb, focal_a, focal_b) <= 2.0 * params.threshold_px**2
+    if use.sum() < MIN_MATCHES:
+        return []
+    H, hmask = cv2.findHomography(xa[use], xb[use], cv2.RANSAC, 2.0 * params.threshold_px / focal_b,
+                                  maxIters=PLANAR_MAX_ITERS)
+    if H is None or hmask is None or hmask.sum() < PLANAR_SHARE * use.sum():
+        return []
+    _, rotations, translations, _ = cv2.decomposeHomographyMat(H, np.eye(3))
+    best_level = _rank(best, params)[0] and params.planar_motion_deg > 0.0
+    out: list[TwoView] = []
+    seen = [best.R] if best.R is not None else []
+    for R, t in zip(rotations, translations, strict=True):
+        t = np.asarray(t, np.float64).ravel()
+        # each motion comes twice (t and -t: cheirality settles the sign), one of them is best's;
+        # a tilted one cannot outrank a level best, so it is not polished
+        if (np.linalg.norm(t) < 1e-9 or any(_rotation_deg(R, r) < SAME_MOTION_DEG for r in seen)
+                or (best_level and vertical_tilt_deg(R) > params.planar_motion_deg)):
+            continue
+        seen.append(R)
+        out.append(_essential_candidate(skew(t / np.linalg.norm(t)) @ R, xa, xb, params, focal_a, focal_b, refine))
+    return out
+
+
+def _rotation_deg(a: FloatArray, b: FloatArray) -> float:
+    """Angle (deg) of the rotation between ``a`` and ``b``."""
+    return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0))))
 
 
 def _essential_candidate(E: FloatArray, xa: FloatArray, xb: FloatArray, params: RansacParams,

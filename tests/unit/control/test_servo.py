@@ -62,6 +62,12 @@ def test_stage1_picks_the_end_of_the_line_that_keeps_the_final_pan_small() -> No
     # the same goal but the desired camera looks 60 deg further left: towards it needs only 40
     cmd, state = s.step(obs(bearing=math.radians(100.0), yaw_error=math.radians(-60.0)), s.initial_state())
     assert state.line_end == pytest.approx(math.radians(100.0)) and cmd.u2 > 0
+    # a desired camera looking back at ours (yaw 146 deg, -34 modulo pi): the goal lies 5 deg
+    # left, but heading there would need 146 deg of pan; away from it 34 (the epipoles alone,
+    # modulo pi, would head at it and leave the camera facing away from the goal's view)
+    cmd, state = s.step(obs(bearing=math.radians(5.0), yaw_error=math.radians(-34.0), yaw_R=math.radians(146.0)),
+                        s.initial_state())
+    assert state.line_end == pytest.approx(math.radians(-175.0)) and cmd.u2 < 0
     # hysteresis: an end once chosen survives a marginally better other end
     _, state = s.step(obs(bearing=math.radians(86.0)),
                       in_stage(Stage.ROTATE_ROBOT, line_end=math.radians(-94.0)))

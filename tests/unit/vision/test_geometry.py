@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from onboard.vision.camera import CameraModel, rot_y
+from onboard.vision.camera import CameraModel, rot_y, tilt_rotation
 from onboard.vision.geometry import (
     RansacParams,
     epipole_point,
@@ -16,6 +16,7 @@ from onboard.vision.geometry import (
     estimate_fundamental,
     fundamental_from_essential,
     symmetric_epipolar_distance,
+    vertical_tilt_deg,
 )
 from tests.synthetic import make_scene, to_camera
 
@@ -113,9 +114,49 @@ def test_planar_scene_is_reported_for_uncalibrated_F() -> None:
     ok = oka & okb
     tv = estimate_fundamental(pa[ok], pb[ok], RansacParams())
     assert tv.status == "planar"
-    # the calibrated 5-point solver is not degenerate on a plane
+    # the calibrated 5-point solver is not degenerate on a plane (two-fold ambiguous: see below)
     tv_e = estimate_essential(cam.to_canonical(pa[ok]), cam.to_canonical(pb[ok]), RansacParams(), cam.fx)
     assert tv_e.ok
+
+
+def _wall_views(seed: int, cam_a: CameraModel, cam_b: CameraModel, centre: np.ndarray,
+                yaw: float) -> tuple[np.ndarray, np.ndarray]:
+    """Canonical matches of points on one oblique wall (the only plane in view), 0.5 px noise."""
+    rng = np.random.default_rng(seed)
+    normal = rot_y(math.radians(35.0)) @ np.array([0.0, 0.0, -1.0])  # a vertical wall, seen obliquely
+    rays = np.column_stack((cam_a.normalize(rng.uniform([0, 0], [cam_a.width, cam_a.height], (2000, 2))),
+                            np.ones(2000))) @ tilt_rotation(cam_a.tilt_rad).T
+    P = rays * (-3.0 / (rays @ normal))[:, None]  # the wall: normal . P = -3 (3 m away)
+    pa, oka = cam_a.project_camera_points(to_camera(P, np.zeros(3), np.eye(3), cam_a))
+    pb, okb = cam_b.project_camera_points(to_camera(P, centre, rot_y(yaw), cam_b))
+    ok = oka & okb
+    pa, pb = pa[ok][:300], pb[ok][:300]
+    pa, pb = pa + rng.normal(0.0, 0.5, pa.shape), pb + rng.normal(0.0, 0.5, pb.shape)
+    return cam_a.to_canonical(pa), cam_b.to_canonical(pb)
+
+
+def test_one_wall_in_view_resolved_by_the_floor_bound_motion() -> None:
+    """A single plane leaves E two-fold ambiguous; robots on one floor pick the right motion.
+
+    A level Create-like camera and a P3-AT-like one (other intrinsics, 10 degree tilt, 0.25 m
+    higher) see only one wall. The wrong decomposition of the wall's homography explains every
+    point too, but it tilts the vertical; with ``planar_motion_deg`` the yaw and the baseline
+    direction come out right on every seed (RANSAC alone returns the wrong one, about 10 degrees off in
+    yaw and tilting the vertical 7 degrees, on 5 of these 10 seeds; the right one is within 5
+    degrees, the noise of a 300-point wall at 0.5 px).
+    """
+    cam_b = CameraModel(250, 260, 150, 110, tilt_rad=math.radians(10))
+    cam_a = CameraModel(290, 290, 160, 120)
+    centre, yaw = np.array([1.2, -0.25, 1.0]), math.radians(25.0)
+    params = RansacParams(planar_motion_deg=5.0)
+    for seed in range(10):
+        xa, xb = _wall_views(seed, cam_a, cam_b, centre, yaw)
+        tv = estimate_essential(xa, xb, params, cam_a.fx, cam_b.fx)
+        assert tv.ok and tv.R is not None and tv.baseline_in_a is not None
+        # x_b = R x_a + t: R is level-a -> level-b, the inverse of the scene's b -> a yaw
+        assert abs(math.degrees(math.atan2(-tv.R[0, 2], tv.R[2, 2]) - yaw)) < 5.0, seed
+        assert vertical_tilt_deg(tv.R) < 3.0
+        assert float(tv.baseline_in_a @ (centre / np.linalg.norm(centre))) > 0.99, seed
 
 
 def test_epipole_at_infinity() -> None:
