@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from onboard.bench.perception import run
+from onboard.cli.args import seed
 from onboard.cli.output import emit_json, progress, table
 from onboard.config import load_config
 from onboard.sim.mission import CONFIG_DIR
@@ -16,7 +17,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")
     p.add_argument("--features", type=int, default=10_000, help="map size in DB features (default 10000)")
     p.add_argument("--queries", type=int, default=100)
-    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--seed", type=seed, default=0)
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.set_defaults(handler=_run)
 

@@ -18,6 +18,7 @@ import threading
 from types import FrameType
 from typing import TYPE_CHECKING
 
+from onboard.cli.args import seed
 from onboard.errors import UserInputError
 
 if TYPE_CHECKING:
@@ -33,7 +34,7 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     where = p.add_mutually_exclusive_group(required=True)
     where.add_argument("--pty", action="store_true", help="serve on a new pseudo-terminal")
     where.add_argument("--tcp", metavar="HOST:PORT", help="serve on a TCP port (PORT 0 = any free port)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the fault injection and slip noise")
+    p.add_argument("--seed", type=seed, default=0, help="seed of the fault injection and slip noise")
     p.add_argument("--slip", type=float, default=0.0, help="relative wheel-slip noise per step (0 = exact)")
     p.add_argument("--subclass", default="p3at", help="P3-AT SYNC2 subclass: p3at (0.465 mm units) or p3at-sh (mm)")
     p.set_defaults(handler=_serve)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from onboard.cli.args import positive_metres, seed
 from onboard.cli.output import emit_json, progress, table
 from onboard.errors import UserInputError
 from onboard.sim.mission import ROBOTS, MissionResult, run_campaign, run_mission
@@ -14,15 +15,15 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     m = ssub.add_parser("mission", help="one mission: a robot maps, another with a different camera navigates")
     m.add_argument("--mapper", choices=ROBOTS, default="create")
     m.add_argument("--navigator", choices=ROBOTS, default="p3at")
-    m.add_argument("--seed", type=int, default=0)
+    m.add_argument("--seed", type=seed, default=0)
     m.add_argument("--json", action="store_true", help="print one JSON document")
     m.add_argument("--out", metavar="DIR", help="keep the map, run logs and pictures in DIR")
     m.set_defaults(handler=_mission)
     c = ssub.add_parser("campaign", help="N random missions: success rate, final errors, failures by reason")
     c.add_argument("--missions", type=int, default=50)
-    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--seed", type=seed, default=0)
     c.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
-    c.add_argument("--route-m", type=float, help="map only the first metres of the corridor loop")
+    c.add_argument("--route-m", type=positive_metres, help="map only the first metres of the corridor loop")
     c.add_argument("--json", action="store_true", help="print one JSON document")
     c.add_argument("--out", metavar="DIR", help="keep each failed mission's map, run log and pictures in DIR")
     c.set_defaults(handler=_campaign)

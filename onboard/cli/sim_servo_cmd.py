@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import math
 
+from onboard.cli.args import seed
 from onboard.cli.output import emit_json, progress, table
 from onboard.config import load_config
 from onboard.errors import UserInputError
@@ -32,7 +33,7 @@ MAX_PAN_DEG = 40.0  # beyond this the two views rarely share half their points
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("servo", help="paper Fig. 6: four-stage servo on random 3-D point scenes")
     p.add_argument("--trials", type=int, default=20, help="number of random scenes (default 20)")
-    p.add_argument("--seed", type=int, default=0, help="trial i uses the stream (seed, i)")
+    p.add_argument("--seed", type=seed, default=0, help="trial i uses the stream (seed, i)")
     p.add_argument("--tilt-deg", type=float, default=None, metavar="T",
                    help=f"tilt difference desired - actual, |T| <= {MAX_TILT_DEG:g} (default random +-25)")
     p.add_argument("--pan-deg", type=float, default=None, metavar="P",
@@ -51,8 +52,6 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 def _check(args: argparse.Namespace) -> None:
     if not 1 <= args.trials <= 1_000_000:
         raise UserInputError(f"--trials {args.trials}: must be between 1 and 1000000")
-    if args.seed < 0:
-        raise UserInputError(f"--seed {args.seed}: must be >= 0")
     if args.tilt_deg is not None and not (math.isfinite(args.tilt_deg) and abs(args.tilt_deg) <= MAX_TILT_DEG):
         raise UserInputError(f"--tilt-deg {args.tilt_deg:g}: must be within +-{MAX_TILT_DEG:g}")
     if args.pan_deg is not None and not (math.isfinite(args.pan_deg) and abs(args.pan_deg) <= MAX_PAN_DEG):

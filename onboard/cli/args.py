@@ -1,0 +1,28 @@
+"""Argument types the commands share: argparse names the option, says what is wrong and exits 2."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+
+def seed(text: str) -> int:
+    """A random seed: an integer >= 0 (numpy's generators take no negative seed)."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"{text!r}: a seed is an integer >= 0")
+    return value
+
+
+def positive_metres(text: str) -> float:
+    """A length in metres: a finite number > 0."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: a length in metres, > 0")
+    return value

@@ -1,0 +1,26 @@
+"""Every command's seed and length options: a bad value is argparse's exit 2 naming the option."""
+
+from __future__ import annotations
+
+import pytest
+
+from onboard.cli import main
+
+SEEDED = [["sim", "mission"], ["sim", "campaign"], ["sim", "servo"], ["sim", "device", "create2"], ["demo"],
+          ["bench", "render"], ["bench", "perception"], ["bench", "localize"]]
+
+
+@pytest.mark.parametrize("command", SEEDED, ids=" ".join)
+@pytest.mark.parametrize("value", ["-1", "two", "1.5"])
+def test_a_seed_is_an_integer_at_least_zero(command: list[str], value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main([*command, "--seed", value])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "argument --seed" in err and "integer >= 0" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("value", ["0", "-3", "nan", "inf", "far"])
+def test_a_campaign_route_is_a_positive_length(value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["sim", "campaign", "--route-m", value])
+    assert exc.value.code == 2 and "argument --route-m" in capsys.readouterr().err
