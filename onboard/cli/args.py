@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import argparse
 import math
+from pathlib import Path
+
+from onboard.errors import UserInputError
 
 
 def seed(text: str) -> int:
@@ -26,3 +29,20 @@ def positive_metres(text: str) -> float:
     if not (math.isfinite(value) and value > 0.0):
         raise argparse.ArgumentTypeError(f"{text!r}: a length in metres, > 0")
     return value
+
+
+def output_dir(text: str | None, option: str = "--out") -> Path | None:
+    """Create the output directory ``text`` (None: no output) before any work, or say why not."""
+    if text is None:
+        return None
+    path = Path(text)
+    if path.exists() and not path.is_dir():
+        raise UserInputError(f"{option} {text}: a file is there; give a directory")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        probe = path / ".onboard-write-test"
+        probe.touch()
+        probe.unlink()
+    except OSError as err:
+        raise UserInputError(f"{option} {text}: not a writable directory ({err.strerror or err})") from None
+    return path

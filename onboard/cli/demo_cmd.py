@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from onboard.cli.args import seed
+from onboard.cli.args import output_dir, seed
 from onboard.cli.output import progress
 from onboard.cli.sim_mission_cmd import mission_report
 from onboard.sim.mission import run_mission
@@ -20,7 +19,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
 
 
 def _demo(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    out = output_dir(args.out)
+    assert out is not None  # --out has a default
     progress("onboard demo: a Create (camera 0.30 m high, level, fx 290) maps a 12 x 8 m rendered floor; a P3-AT "
              "(camera 0.55 m high, tilted 10 deg down, fx 255, lens distortion) is shown one of the Create's images "
              "and drives there with the four-stage epipolar servo. Real drivers, vision and control on a simulated "

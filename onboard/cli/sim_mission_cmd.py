@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from onboard.cli.args import positive_metres, seed
+from onboard.cli.args import output_dir, positive_metres, seed
 from onboard.cli.output import emit_json, progress, table
 from onboard.errors import UserInputError
 from onboard.sim.mission import ROBOTS, MissionResult, run_campaign, run_mission
@@ -61,7 +61,7 @@ def _profiles(runlog: Path, out: Path) -> list[str]:
 def _mission(args: argparse.Namespace) -> int:
     if args.mapper == args.navigator:
         progress(f"note: mapper and navigator are both {args.mapper} (not a heterogeneous mission)")
-    out = Path(args.out) if args.out else None
+    out = output_dir(args.out)
     result = run_mission(args.mapper, args.navigator, args.seed, out_dir=out, progress=progress)
     return mission_report(result, out, args.json)
 
@@ -72,7 +72,7 @@ def _campaign(args: argparse.Namespace) -> int:
     if args.jobs < 1:
         raise UserInputError(f"--jobs {args.jobs}: must be at least 1")
     result = run_campaign(args.missions, args.seed, jobs=args.jobs, route_length_m=args.route_m,
-                          out_dir=Path(args.out) if args.out else None, progress=progress)
+                          out_dir=output_dir(args.out), progress=progress)
     doc = result.summary()
     if args.json:
         emit_json(doc)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from onboard.cli import main
@@ -24,3 +26,18 @@ def test_a_campaign_route_is_a_positive_length(value: str, capsys: pytest.Captur
     with pytest.raises(SystemExit) as exc:
         main(["sim", "campaign", "--route-m", value])
     assert exc.value.code == 2 and "argument --route-m" in capsys.readouterr().err
+
+
+WRITING = [["demo"], ["sim", "mission"], ["sim", "campaign", "--missions", "1"]]
+
+
+@pytest.mark.parametrize("command", WRITING, ids=" ".join)
+def test_an_output_directory_that_cannot_be_made_is_exit_2_before_any_work(
+        command: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a_file = tmp_path / "pictures"
+    a_file.write_text("not a directory")
+    for out, why in ((a_file, "a file is there"), (a_file / "sub", "Not a directory")):
+        assert main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert f"--out {out}" in err and why in err and "maps" not in err  # no mapping started
+    assert a_file.read_text() == "not a directory"
