@@ -73,6 +73,7 @@ Failure outcomes, both terminal with a stop command:
 from __future__ import annotations
 
 import math
+import statistics
 from dataclasses import dataclass, replace
 from enum import Enum, IntEnum
 
@@ -155,6 +156,29 @@ class Average:
 
 
 @dataclass(frozen=True)
+class Samples:
+    """Estimates of one constant, combined by their median.
+
+    Stage 3's yaw: on the frames where RANSAC returns a wrong model its yaw is off by degrees
+    (in the servo simulation's failed trials a plain mean sat 0.4-1.1 degrees from the truth, the
+    median within 0.1), and a degree is 5 px of Err_pix for a sideways motion.
+    """
+
+    values: tuple[float, ...] = ()
+
+    def add(self, raw: float, weight: int = 1) -> Samples:
+        return Samples(self.values + (raw,) * weight)
+
+    @property
+    def n(self) -> int:
+        return len(self.values)
+
+    @property
+    def median(self) -> float:
+        return statistics.median(self.values) if self.values else math.nan
+
+
+@dataclass(frozen=True)
 class ServoState:
     """Everything the servo carries between ticks; observable by the loop and the logs."""
 
@@ -169,7 +193,7 @@ class ServoState:
     filtered: Average = Average()  # stages 1-2: the epipole quantity the stage's motion leaves constant
     heading: Average = Average()  # stage 3: e_au of the heading line (px), for realigning
     realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
-    yaw: Average = Average()  # stage 3 / RETURN: the camera's (constant) yaw error, averaged (rad)
+    yaw: Samples = Samples()  # stage 3 / RETURN: estimates of the camera's (constant) yaw error (rad)
     realigning: bool = False  # back in stage 1 from stage 3
     hold_heading: bool = False  # stage 3 never realigns: the caller gave up on stage 1's line
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
@@ -299,20 +323,21 @@ class FourStageServo:
         below = abs(yaw) < max(math.atan(self.cfg.e_diff_threshold_px / obs.fx), NOISE_SIGMAS * avg.sigma(a))
         st = self._settle(replace(st, filtered=avg, error=e_diff), below, Stage.TRANSLATE)
         if st.stage == Stage.TRANSLATE:  # the yaw left over: stage 3 does not turn, it stays
-            st = replace(st, yaw=Average(yaw, avg.var, min(avg.n, round(1.0 / a))))
+            st = replace(st, yaw=Samples().add(yaw, min(avg.n, round(1.0 / a))))
         return Command(0.0, 0.0, -self.cfg.k2 * e_diff), st
 
     def _err_pix(self, obs: ServoObservation, st: ServoState) -> tuple[float, ServoState]:
-        """Stage 3's Err_pix with the camera's yaw error removed, averaged over the stage.
+        """Stage 3's Err_pix with the camera's yaw error removed, estimated over the stage.
 
         Nothing turns while the robot translates, so the yaw left over from stage 2 is a constant:
-        its average over the stage's calibrated estimates (TwoView.R with a baseline) beats any
-        single frame's, and is still there when the baseline vanishes near the goal.
+        the median of the stage's calibrated estimates (TwoView.R with a baseline; stage 2's own
+        counts as ``1 / filter_alpha`` of them) beats any single frame's, shrugs off the frames
+        with a wrong model, and is still there when the baseline vanishes near the goal.
         """
         yaw = st.yaw
         if obs.status == "ok" and math.isfinite(obs.yaw_R):
-            yaw = yaw.add(obs.yaw_R, 0.0)  # a constant: the plain mean of every estimate
-        err = obs.err_pix0 - (yaw.mean if yaw.n else 0.0) * obs.err_pix_per_yaw
+            yaw = yaw.add(obs.yaw_R)
+        err = obs.err_pix0 - (yaw.median if yaw.n else 0.0) * obs.err_pix_per_yaw
         if _scale_overrules(obs, err):
             err = obs.err_scale
         if self.cfg.err_pix == "max":  # the paper's statistic, with the flow vote's sign
@@ -371,7 +396,7 @@ class FourStageServo:
             return cmd, self._settle(st, below, Stage.DONE)
         settled = st.settled_ticks + 1 if below else 0
         if settled >= self.cfg.settle_ticks:
-            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw=Average(math.atan(st.error / obs.fx), 0.0, 1))
+            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw=Samples((math.atan(st.error / obs.fx),)))
         return cmd, replace(st, settled_ticks=settled)
 
     # bookkeeping -----------------------------------------------------------------------------
@@ -389,7 +414,7 @@ class FourStageServo:
         resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)
         return replace(st, stage=stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
                        settled_ticks=0, error=math.nan, filtered=Average(), heading=Average(), realign_ticks=0,
-                       realigning=False, yaw=st.yaw if resume else Average())
+                       realigning=False, yaw=st.yaw if resume else Samples())
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)

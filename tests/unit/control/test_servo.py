@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 
 from onboard.config import ControlConfig, config_from_dict
 from onboard.control.observation import ServoObservation
-from onboard.control.servo import Average, FourStageServo, Leg, ServoState, Stage
+from onboard.control.servo import Average, FourStageServo, Leg, Samples, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams, UnicycleState, camera_pose, integrate
 
 F = 300.0
@@ -299,29 +299,29 @@ def test_stage3_removes_the_yaw_left_over_from_stage2_averaged_over_the_stage() 
     yaw = math.radians(1.0)
     slope = -F  # d Err_pix / d yaw for a sideways motion: every point shifts by -f per radian
     raw = yaw * slope  # what the yaw alone makes of Err_pix at the goal (the actual view shifted)
-    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Average(yaw, 0.0, 1))
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Samples((yaw,)))
     means = []
     for k in range(3):  # noisy calibrated yaws around the true one, then the baseline vanishes
         good = k < 2
         o = obs(t=k * DT, status="ok" if good else "no_baseline", err_pix=raw, err_pix0=raw, err_pix_per_yaw=slope,
                 yaw_R=yaw + (0.0005 if k % 2 else -0.0005) if good else 0.0)
         cmd, state = s.step(o, state)
-        means.append((state.yaw.mean, state.yaw.n))
+        means.append((state.yaw.median, state.yaw.n))
         assert abs(cmd.u1) < 0.005  # at the goal: (almost) no motion, although err_pix0 says -5 px
-    assert means[1] == (pytest.approx(yaw, abs=1e-4), 3)  # two calibrated samples averaged in
+    assert means[1] == (pytest.approx(yaw, abs=1e-4), 3)  # two calibrated samples taken in
     assert state.stage == Stage.ALIGN_ROBOT  # the no_baseline tick used the held average
 
 
 def test_a_realign_skips_stage2_and_resumes_stage3_with_its_yaw_estimate() -> None:
     s = servo(realign_threshold_px=10.0, filter_alpha=1.0)
-    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Average(0.01, 0.0, 7))
+    state = dataclasses.replace(in_stage(Stage.TRANSLATE), yaw=Samples().add(0.01, 7))
     for k in range(3):  # the goal drifts off the heading line: e_au 21 px
         _, state = s.step(obs(t=k * DT, err_pix=-20.0, bearing=math.radians(4.0), phi=0.3), state)
     assert state.stage == Stage.ROTATE_ROBOT and state.realigning and state.yaw.n == 7
     for k in range(3, 6):  # aligned again: the camera held its view, so stage 2 is skipped
         _, state = s.step(obs(t=k * DT, bearing=math.radians(0.1), phi=0.3), state)
     assert state.stage == Stage.TRANSLATE and not state.realigning
-    assert (state.yaw.mean, state.yaw.n) == (0.01, 7)
+    assert (state.yaw.median, state.yaw.n) == (0.01, 7)
 
 
 def test_no_realign_when_the_turn_would_drive_the_pan_past_its_end_stop() -> None:
@@ -357,7 +357,7 @@ def test_stage2_settles_with_the_pan_near_its_end_stop() -> None:
     for k in range(4):
         _, state = s.step(obs(t=k * DT, phi=math.pi / 2, yaw_error=math.radians(-0.5)), state)
     assert state.stage == Stage.TRANSLATE
-    assert state.yaw.mean == pytest.approx(math.radians(-0.5))
+    assert state.yaw.median == pytest.approx(math.radians(-0.5))
 
 
 def test_average_is_a_plain_mean_first_then_fades_and_wraps_angles() -> None:
