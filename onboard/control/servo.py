@@ -160,8 +160,9 @@ class Samples:
     """Estimates of one constant, combined by their median.
 
     Stage 3's yaw: on the frames where RANSAC returns a wrong model its yaw is off by degrees
-    (in the servo simulation's failed trials a plain mean sat 0.4-1.1 degrees from the truth, the
-    median within 0.1), and a degree is 5 px of Err_pix for a sideways motion.
+    (in three of four failed trials of the servo simulation, 1 px noise, a plain mean sat 0.4-1.1
+    degrees from the true yaw, the median within 0.1), and a degree is 5 px of Err_pix for a
+    sideways motion.
     """
 
     values: tuple[float, ...] = ()
