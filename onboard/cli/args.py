@@ -20,6 +20,17 @@ def seed(text: str) -> int:
     return value
 
 
+def count(text: str) -> int:
+    """A number of things: an integer >= 1."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"{text!r}: an integer >= 1")
+    return value
+
+
 def positive_metres(text: str) -> float:
     """A length in metres: a finite number > 0."""
     try:

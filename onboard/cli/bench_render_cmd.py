@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 
 from onboard.bench.render import run
-from onboard.cli.args import seed
+from onboard.cli.args import count, seed
 from onboard.cli.output import emit_json, progress, table
 from onboard.config import load_config
 from onboard.sim.preview import write_preview
@@ -13,17 +13,10 @@ from onboard.sim.world import default_world
 from onboard.vision.camera import CameraModel
 
 
-def _positive(text: str) -> int:
-    value = int(text)
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} must be at least 1")
-    return value
-
-
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p = sub.add_parser("render", help="simulated-world renderer: fps, SIFT features per frame, distinctiveness")
-    p.add_argument("--frames", type=_positive, default=200, help="renders timed and views counted (default 200)")
-    p.add_argument("--views", type=_positive, default=30, help="places compared for distinctiveness (default 30)")
+    p.add_argument("--frames", type=count, default=200, help="renders timed and views counted (default 200)")
+    p.add_argument("--views", type=count, default=30, help="places compared for distinctiveness (default 30)")
     p.add_argument("--seed", type=seed, default=0, help="world texture and pose seed")
     p.add_argument("--config", help="robot config whose camera (intrinsics, distortion, mount) to use")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE")

@@ -5,9 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from onboard.cli.args import output_dir, positive_metres, seed
+from onboard.cli.args import count, output_dir, positive_metres, seed
 from onboard.cli.output import emit_json, progress, table
-from onboard.errors import UserInputError
 from onboard.sim.mission import ROBOTS, MissionResult, run_campaign, run_mission
 
 
@@ -20,9 +19,9 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     m.add_argument("--out", metavar="DIR", help="keep the map, run logs and pictures in DIR")
     m.set_defaults(handler=_mission)
     c = ssub.add_parser("campaign", help="N random missions: success rate, final errors, failures by reason")
-    c.add_argument("--missions", type=int, default=50)
+    c.add_argument("--missions", type=count, default=50)
     c.add_argument("--seed", type=seed, default=0)
-    c.add_argument("--jobs", type=int, default=2, help="worker processes (default 2)")
+    c.add_argument("--jobs", type=count, default=2, help="worker processes (default 2)")
     c.add_argument("--route-m", type=positive_metres, help="map only the first metres of the corridor loop")
     c.add_argument("--json", action="store_true", help="print one JSON document")
     c.add_argument("--out", metavar="DIR", help="keep each failed mission's map, run log and pictures in DIR")
@@ -67,10 +66,6 @@ def _mission(args: argparse.Namespace) -> int:
 
 
 def _campaign(args: argparse.Namespace) -> int:
-    if args.missions < 1:
-        raise UserInputError(f"--missions {args.missions}: must be at least 1")
-    if args.jobs < 1:
-        raise UserInputError(f"--jobs {args.jobs}: must be at least 1")
     result = run_campaign(args.missions, args.seed, jobs=args.jobs, route_length_m=args.route_m,
                           out_dir=output_dir(args.out), progress=progress)
     doc = result.summary()

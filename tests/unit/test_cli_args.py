@@ -41,3 +41,12 @@ def test_an_output_directory_that_cannot_be_made_is_exit_2_before_any_work(
         err = capsys.readouterr().err
         assert f"--out {out}" in err and why in err and "maps" not in err  # no mapping started
     assert a_file.read_text() == "not a directory"
+
+
+@pytest.mark.parametrize("argv", [["sim", "campaign", "--missions", "0"], ["sim", "campaign", "--jobs", "-2"],
+                                  ["bench", "render", "--frames", "0"], ["bench", "render", "--views", "many"]],
+                         ids=" ".join)
+def test_a_count_is_an_integer_at_least_one(argv: list[str], capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(argv)
+    assert exc.value.code == 2 and f"argument {argv[2]}" in capsys.readouterr().err
