@@ -11,23 +11,21 @@ from onboard.errors import UserInputError
 
 def seed(text: str) -> int:
     """A random seed: an integer >= 0 (numpy's generators take no negative seed)."""
-    try:
-        value = int(text)
-    except ValueError:
-        value = -1
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"{text!r}: a seed is an integer >= 0")
-    return value
+    return _integer_at_least(text, 0, "a seed is an integer >= 0")
 
 
 def count(text: str) -> int:
     """A number of things: an integer >= 1."""
+    return _integer_at_least(text, 1, "an integer >= 1")
+
+
+def _integer_at_least(text: str, least: int, what: str) -> int:
     try:
         value = int(text)
     except ValueError:
-        value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r}: an integer >= 1")
+        value = least - 1
+    if value < least:
+        raise argparse.ArgumentTypeError(f"{text!r}: {what}")
     return value
 
 
