@@ -33,7 +33,7 @@ from onboard.drivers import open_base, open_camera, open_pan
 from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
 from onboard.loop import Loop, LoopReport, Tick
 from onboard.navigation import NavigationMode, NavigationOutcome, Phase
-from onboard.perception import Perception
+from onboard.perception import FeatureMarks, Perception
 from onboard.perception_worker import ChargedPerception, CostMeter, PerceptionWorker, R, ThreadedPerception
 from onboard.robot import Robot, drive, odometry_record
 from onboard.runlog import RunHeader, RunLogWriter, TickRecord
@@ -108,7 +108,10 @@ class MappingMode:
 
     def map_frame(self, frame: Frame) -> LocalizeResult:
         """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`)."""
-        return self.mapper.process(self.perception.see(frame).query, f"frame {frame.seq}", image=frame.image)
+        view = self.perception.see(frame)
+        res = self.mapper.process(view.query, f"frame {frame.seq}", image=frame.image)
+        self.perception.mark(FeatureMarks.of_localization(view, res))
+        return res
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
@@ -223,10 +226,8 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
             goal = settings.telemetry.take_goal_request()
             if goal is not None:
                 settings.telemetry.answer_goal(mode.request_goal(goal))
-            view = mode.perception.last_view
-            settings.telemetry.publish(tick.t, name, mode.status(), record,
-                                       image=view.frame.image if view is not None else None,
-                                       keypoints=view.features.xy if view is not None else None, path=mode.path)
+            settings.telemetry.publish(tick.t, name, mode.status(), record, view=mode.perception.last_view,
+                                       marks=mode.perception.last_marks, path=mode.path)
         return record
 
     if not settings.handle_signals:
@@ -244,10 +245,12 @@ def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: Lo
 
 
 def run_navigation(robot: Robot, mapper: Mapper, goal: Query, settings: LoopSettings, *,
-                   goal_label: str = "goal", max_replans: int = 3) -> RunResult:
-    """Navigate to the goal view; the outcome says success or the stated failure."""
+                   goal_label: str = "goal", max_replans: int = 3,
+                   goal_image: NDArray[np.uint8] | None = None) -> RunResult:
+    """Navigate to the goal view; the outcome says success or the stated failure. ``goal_image``:
+    the goal photo, the thumbnail of the goal's vertex when the map does not have it yet."""
     mode = NavigationMode(robot, mapper, goal, goal_label=goal_label, max_replans=max_replans,
-                          worker=settings.perception_worker(robot))
+                          worker=settings.perception_worker(robot), goal_image=goal_image)
     report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)])
     if mode.phase not in (Phase.DONE, Phase.FAILED):
         mode.outcome.reason = f"timeout: {report.reason}"

@@ -8,15 +8,24 @@ tick, offers it with the job, and hands back the newest finished :class:`~onboar
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Generic
+
+import numpy as np
+from numpy.typing import NDArray
 
 from onboard.drivers.base import Frame
 from onboard.loop import Tick
 from onboard.perception_worker import ChargedPerception, Job, Observation, PerceptionWorker, R
 from onboard.robot import Robot
 from onboard.vision.features import FeatureExtractor, Features
-from onboard.vision.localize import Query
+from onboard.vision.localize import LocalizeResult, Query
+
+IntArray = NDArray[np.intp]
+
+
+def _rows() -> IntArray:
+    return np.zeros(0, np.intp)
 
 
 @dataclass(frozen=True)
@@ -29,6 +38,29 @@ class View:
     @property
     def features(self) -> Features:
         return self.query.features
+
+
+@dataclass(frozen=True)
+class FeatureMarks:
+    """Which of a view's features the perception of that view used, for a person to see: the rows
+    of ``view.features`` that were matched to the map vertex or waypoint it was compared with, and
+    the rows of those that the two-view geometry kept as inliers (paper IV-B's verification)."""
+
+    view: View
+    matched: IntArray = field(default_factory=_rows)
+    inliers: IntArray = field(default_factory=_rows)
+
+    @classmethod
+    def of_localization(cls, view: View, res: LocalizeResult) -> FeatureMarks:
+        """The pairs of the verified vertex (none when no vertex was verified)."""
+        if res.verified_vertex is None:
+            return cls(view)
+        inliers = res.query_index[res.inlier_mask] if len(res.inlier_mask) == len(res.query_index) else _rows()
+        return cls(view, res.query_index, inliers)
+
+    def xy(self, rows: IntArray) -> NDArray[np.float32]:
+        """Pixel positions of ``rows`` of the view's features."""
+        return self.view.features.xy[rows]
 
 
 class Perception(Generic[R]):
@@ -48,12 +80,18 @@ class Perception(Generic[R]):
         self.latest: Observation[R] | None = None
         #: the newest view SIFT made (set from the worker's thread; what a live view shows)
         self.last_view: View | None = None
+        #: the features the newest result used (set from the worker's thread; what a live view marks)
+        self.last_marks: FeatureMarks | None = None
 
     def see(self, frame: Frame) -> View:
         """SIFT features of ``frame`` in canonical coordinates of the robot's camera."""
         view = View(frame, Query.from_features(self.extractor.extract(frame.image), self.robot.camera_model))
         self.last_view = view
         return view
+
+    def mark(self, marks: FeatureMarks) -> None:
+        """Record which features a job used (called by the job, on the worker's thread)."""
+        self.last_marks = marks
 
     def grab(self, tick: Tick) -> Frame:
         """Stage ``grab``: pump the devices, take the camera's latest frame."""

@@ -1,9 +1,9 @@
 """What a running robot shows a person: the latest tick, frame and map growth, for a live view.
 
 The control loop calls :meth:`Telemetry.publish` once a tick. Publishing only stores references
-under a lock (no image copy, no encoding, no I/O), so it costs the loop microseconds whatever
-is watching; readers (the web view's thread) take :meth:`Telemetry.latest` and do the encoding
-on their own time. The trajectory and keyframe lists are bounded.
+under a lock (no image copy, no encoding, no I/O; the marked features are index lookups), so it
+costs the loop microseconds whatever is watching; readers (the web view's thread) take
+:meth:`Telemetry.latest` and do the encoding on their own time. The trajectory and keyframe lists are bounded.
 """
 
 from __future__ import annotations
@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from onboard.perception import FeatureMarks, View
 from onboard.runlog import TickRecord
 
 #: odometry poses kept for the top-down view (a 15 Hz run: about 9 minutes)
@@ -32,9 +33,11 @@ class Snapshot:
     mode: str
     status: str
     record: TickRecord
-    image: NDArray[np.uint8] | None = None  # the frame the tick used (not a copy: never written)
+    image: NDArray[np.uint8] | None = None  # the newest perceived frame (not a copy: never written)
     keypoints: NDArray[np.floating] | None = None  # (N, 2) px of the frame's features
     path: tuple[int, ...] = ()
+    matched: NDArray[np.floating] | None = None  # (M, 2) px of those matched to the vertex or waypoint
+    inliers: NDArray[np.floating] | None = None  # (I, 2) px of the matches the geometry kept
 
 
 @dataclass
@@ -52,15 +55,24 @@ class Telemetry:
     goal_answer: str = ""
     _goal_request: int | None = None
 
-    def publish(self, t: float, mode: str, status: str, record: TickRecord, *,
-                image: NDArray[np.uint8] | None = None, keypoints: NDArray[np.floating] | None = None,
-                path: tuple[int, ...] = ()) -> None:
-        """Called by the loop each tick: store, never block on a reader for longer than a swap."""
+    def publish(self, t: float, mode: str, status: str, record: TickRecord, *, view: View | None = None,
+                marks: FeatureMarks | None = None, path: tuple[int, ...] = ()) -> None:
+        """Called by the loop each tick: store, never block on a reader for longer than a swap.
+
+        The frame shown is the one whose features perception last ``marks``-ed as matched and
+        inliers (at most one frame older than the newest ``view``, which has none yet), or the
+        newest view with its features alone."""
+        shown = marks.view if marks is not None else view
+        image = keypoints = matched = inliers = None
+        if shown is not None:
+            image, keypoints = shown.frame.image, shown.features.xy
+        if marks is not None:
+            matched, inliers = marks.xy(marks.matched), marks.xy(marks.inliers)
         with self._lock:
             if self._seq == 0:
                 self.started = t
             self._seq += 1
-            self._latest = Snapshot(self._seq, t, mode, status, record, image, keypoints, path)
+            self._latest = Snapshot(self._seq, t, mode, status, record, image, keypoints, path, matched, inliers)
             if record.x is not None and record.y is not None:
                 self._trajectory.append((record.x, record.y))
                 if record.keyframe is not None:

@@ -218,7 +218,8 @@ PANELS: tuple[Panel, ...] = (
 
 #: trajectory markers for navigation events: event -> (matplotlib format, legend label)
 _NAV_MARKS = {"localized": ("b^", "localized at vertex"), "waypoint": ("gD", "waypoint reached (vertex)"),
-              "replan": ("m*", "re-plan"), "bump": ("rX", "bump"), "sweep": ("c+", "camera sweep")}
+              "replan": ("m*", "re-plan"), "bump": ("rX", "bump"), "stall": ("yX", "wheel stall"),
+              "sweep": ("c+", "camera sweep")}
 
 
 def _trajectory_panel(ax: Any, log: RunLog, t: list[float]) -> None:

@@ -183,8 +183,9 @@ def _run_robot(args: argparse.Namespace) -> int:
             else:
                 goal_cam = (CameraModel.from_config(load_config(args.goal_config).camera)
                             if args.goal_config else camera_from_dict(mapper.store.meta["camera"]))
-                goal = goal_query(read_image(args.goal), goal_cam, cfg)
-                result = run_navigation(robot, mapper, goal, settings, goal_label=Path(args.goal).name)
+                goal_image = read_image(args.goal)
+                result = run_navigation(robot, mapper, goal_query(goal_image, goal_cam, cfg), settings,
+                                        goal_label=Path(args.goal).name, goal_image=goal_image)
         finally:
             mapper.close()
     finally:

@@ -59,7 +59,7 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -104,6 +104,9 @@ class ServoObservation:
     scale_vote: float = NAN  # median log angular-size ratio desired/actual (+ = desired nearer the scene)
     scale_sigma: float = NAN  # standard error of scale_vote
     err_scale: float = NAN  # Err_pix implied by scale_vote, px (negative = goal ahead)
+    #: rows of the matches given to :func:`observe` that the two-view geometry kept as inliers
+    #: (what a live view marks; not a signal, so not compared)
+    inlier_index: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp), compare=False, repr=False)
 
     @property
     def usable(self) -> bool:
@@ -148,15 +151,18 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
         raise ValueError(f"observe: {len(xa)} actual vs {len(xb)} desired coordinates"
                          f"{'' if log_scale is None else f' and {len(log_scale)} scale ratios'}; matches come in pairs")
     ls = None if log_scale is None else np.asarray(log_scale, np.float64).reshape(-1)
+    rows = np.arange(len(xa))
     if two_view is None:
         keep = np.isfinite(xa).all(axis=1) & np.isfinite(xb).all(axis=1)
-        xa, xb = xa[keep], xb[keep]
+        xa, xb, rows = xa[keep], xb[keep], rows[keep]
         ls = None if ls is None else ls[keep]
         two_view = estimate_essential(xa, xb, params, camera.fx, focal_b)
     elif len(two_view.inlier_mask) != len(xa):
         raise ValueError("observe: two_view was estimated on other matches than xa/xb")
     f = camera.fx
-    base = dict(t=t, phi=phi, fx=f, matches=two_view.matches, inliers=two_view.inliers, status=two_view.status)
+    inliers = rows[two_view.inlier_mask] if len(two_view.inlier_mask) == len(rows) else rows[:0]
+    base = dict(t=t, phi=phi, fx=f, matches=two_view.matches, inliers=two_view.inliers, status=two_view.status,
+                inlier_index=inliers)
     if two_view.status not in USABLE_STATUS:
         return ServoObservation(**base)  # type: ignore[arg-type]
     mask = _feature_set(two_view, xa, xb, params, f, focal_b or f)

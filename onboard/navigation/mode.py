@@ -19,7 +19,8 @@ tick without a new percept keeps the last command; a waypoint observation is bro
 with odometry and the pan angle (:func:`~onboard.navigation.percept.aged`); and when the newest
 observation is older than ``control.max_observation_age_s`` the servo's motion stops (event
 "stale") until a fresh one comes. Turning and backing off run on odometry alone, and the safety
-stops (bump, cliff, the loop's watchdog and signals) never wait on perception.
+stops (bump, stall, cliff, the loop's watchdog and signals) never wait on perception; a bump or a
+stall backs the robot away and re-plans, the others end the run.
 """
 
 from __future__ import annotations
@@ -27,6 +28,9 @@ from __future__ import annotations
 import logging
 import math
 from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
 
 from onboard.control.observation import USABLE_STATUS, ServoObservation, servo_params
 from onboard.control.servo import FourStageServo, ServoState, Stage
@@ -39,7 +43,7 @@ from onboard.navigation.outcome import NavigationOutcome, Phase
 from onboard.navigation.percept import Percept, aged, observe_target
 from onboard.navigation.sweep import Sweep
 from onboard.navigation.target import Target
-from onboard.perception import Perception, View
+from onboard.perception import FeatureMarks, Perception, View
 from onboard.perception_worker import Job, PerceptionWorker
 from onboard.robot import Robot, drive, odometry_record
 from onboard.runlog import TickRecord
@@ -62,14 +66,16 @@ class NavigationMode:
     TURN_RAD = math.pi / 2
     TURNS = 3
     TURN_RATE_RAD_S = 0.5
-    #: after a bump: reverse this far by odometry (or for BACK_OFF_MAX_S), then localize and re-plan
+    #: after a bump or a stall: reverse this far by odometry (or for BACK_OFF_MAX_S), then localize and re-plan
     BACK_OFF_M = 0.2
+    #: safety stops navigation backs away from (SafetyStop causes); the others end the run
+    RECOVERABLE = ("bump", "stall")
     BACK_OFF_SPEED_M_S = 0.1
     BACK_OFF_MAX_S = 6.0
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
                  goal_label: str = "goal", max_replans: int = 3,
-                 worker: PerceptionWorker[Percept] | None = None) -> None:
+                 worker: PerceptionWorker[Percept] | None = None, goal_image: NDArray[np.uint8] | None = None) -> None:
         self.robot, self.mapper = robot, mapper
         #: set when the run should end (the loop is asked to stop after this tick)
         self.finished: str | None = None
@@ -83,6 +89,8 @@ class NavigationMode:
         self.perception: Perception[Percept] = Perception(robot, worker)
         self.servo = FourStageServo(cfg.control, UnicycleParams.from_config(cfg))
         self.goal_query, self.goal_label = goal_query, goal_label
+        #: the goal photo, for the thumbnail of its vertex if it must be inserted
+        self.goal_image = goal_image
         self.max_replans = max_replans
         self.goal_vertex = self._goal_vertex()
         #: counts phase changes: a percept is for the phase (and waypoint) it was computed in
@@ -127,7 +135,7 @@ class NavigationMode:
         if self.mapper.store.readonly:
             raise PlanningError(f"the goal image ({self.goal_label}) is not in the map ({res.status}) and the "
                                 f"map is read-only, so it cannot be inserted")
-        ins = self.mapper.insert(self.goal_query, f"goal {self.goal_label}")
+        ins = self.mapper.insert(self.goal_query, f"goal {self.goal_label}", image=self.goal_image)
         if ins.vertex is None:
             raise PlanningError(f"the goal image ({self.goal_label}) has no usable features ({ins.status})")
         if not ins.edges:
@@ -208,14 +216,18 @@ class NavigationMode:
         if self.phase == Phase.LOCALIZE:
             def localize(frame: Frame) -> Percept:
                 view = self.perception.see(frame)
-                return Percept(key, view, phi, pose, localized=self.mapper.localize(view.query))
+                res = self.mapper.localize(view.query)
+                self.perception.mark(FeatureMarks.of_localization(view, res))
+                return Percept(key, view, phi, pose, localized=res)
             return localize
         if self.phase in (Phase.FOLLOW, Phase.SWEEP):
             target, t_obs = self.waypoints[0], t if self.phase == Phase.FOLLOW else 0.0
 
             def observe(frame: Frame) -> Percept:
                 view = self.perception.see(frame)
-                return Percept(key, view, phi, pose, observation=self._observe(view, phi, t_obs, target))
+                obs, marks = self._observe(view, phi, t_obs, target)
+                self.perception.mark(marks)
+                return Percept(key, view, phi, pose, observation=obs)
             return observe
         return None
 
@@ -324,21 +336,24 @@ class NavigationMode:
         return max(others, key=lambda c: c.inliers).vertex if others else None
 
     def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
-        """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
-        many times as a lost view may be); anything else ends the run.
+        """A safety stop while driving. A bump, or a wheel stall (pushing against something the
+        bumper does not reach, or stuck): back away from it, then localize and re-plan (as many
+        times as a lost view may be); anything else (a cliff, a wheel drop) ends the run.
 
-        A bump while backing away re-arms and keeps backing away: the base may still be coasting
-        into the obstacle at its own deceleration, or touch another one behind; the back-off
-        ends by distance or by BACK_OFF_MAX_S either way.
+        A bump or stall while backing away re-arms and keeps backing away: the base may still be
+        coasting into the obstacle at its own deceleration, or touch another one behind; the
+        back-off ends by distance or by BACK_OFF_MAX_S either way.
         """
-        bump = stop.cause == "bump"
-        self.outcome.bumps += int(bump)
-        if bump and self.phase == Phase.BACK_OFF:
+        cause = stop.cause
+        recoverable = cause in self.RECOVERABLE
+        self.outcome.bumps += int(cause == "bump")
+        self.outcome.stalls += int(cause == "stall")
+        if recoverable and self.phase == Phase.BACK_OFF:
             self.robot.base.clear_safety()
-            return "bump"
-        if not bump or self.outcome.replans >= self.max_replans:
-            self._finish(False, "bumped" if bump else f"safety stop: {stop}")
-            return "bump"
+            return cause
+        if not recoverable or self.outcome.replans >= self.max_replans:
+            self._finish(False, {"bump": "bumped", "stall": "stalled"}.get(cause, f"safety stop: {stop}"))
+            return cause
         target = self.waypoints[0] if self.phase == Phase.FOLLOW else None
         if target is not None and not target.final and target.vertex is not None and target.vertex not in self.avoid:
             self.avoid.add(target.vertex)  # the servo drove into something on its way there
@@ -350,7 +365,7 @@ class NavigationMode:
                                 self.BACK_OFF_SPEED_M_S, self.BACK_OFF_MAX_S)
         self.phase = Phase.BACK_OFF
         self.robot.pan.set_target(0.0)
-        return "bump"
+        return cause
 
     def _back_off(self, t: float) -> tuple[Command, str | None]:
         """Reverse BACK_OFF_M from the bump (or give up after BACK_OFF_MAX_S), then localize again."""
@@ -375,7 +390,7 @@ class NavigationMode:
         assert self.sweep is not None
         return self.sweep.advance(self.robot.pan, phi, self.SWEEP_TOLERANCE, self.SWEEP_SETTLE_TICKS)
 
-    def _observe(self, view: View, phi: float, t: float, target: Target) -> ServoObservation:
+    def _observe(self, view: View, phi: float, t: float, target: Target) -> tuple[ServoObservation, FeatureMarks]:
         return observe_target(view, phi, t, target, self.robot.camera_model, self.params, self.ratio)
 
     def _seen_well(self, obs: ServoObservation) -> bool:
@@ -391,7 +406,7 @@ class NavigationMode:
         """
         if len(self.waypoints) < 2 or self.waypoints[0].final:
             return False
-        if not self._seen_well(self._observe(view, phi, 0.0, self.waypoints[1])):
+        if not self._seen_well(self._observe(view, phi, 0.0, self.waypoints[1])[0]):
             return False
         if self.waypoints[1].vertex is not None:
             self.outcome.accepted.append((view.frame.seq, self.waypoints[1].vertex, "skip"))

@@ -30,6 +30,8 @@ class NavigationOutcome:
     #: intermediate waypoints passed without servoing to them: the one after already verified
     skipped: int = 0
     bumps: int = 0
+    #: wheel stalls held long enough to stop the base (backed away from like a bump)
+    stalls: int = 0
     #: vertices a bump showed the servo cannot drive to from where it was (planned around)
     avoided: list[int] = field(default_factory=list)
     path: list[int] = field(default_factory=list)

@@ -32,7 +32,7 @@ import numpy as np
 from onboard.control.observation import ServoObservation, observe
 from onboard.drivers.base import Pose2D
 from onboard.navigation.target import Target
-from onboard.perception import View
+from onboard.perception import FeatureMarks, View
 from onboard.vision.camera import CameraModel
 from onboard.vision.features import match_ratio
 from onboard.vision.geometry import RansacParams
@@ -71,11 +71,13 @@ def aged(obs: ServoObservation, d_theta: float, phi_now: float) -> ServoObservat
 
 
 def observe_target(view: View, phi: float, t: float, target: Target, camera: CameraModel, params: RansacParams,
-                   ratio: float) -> ServoObservation:
+                   ratio: float) -> tuple[ServoObservation, FeatureMarks]:
     """The servo's error signals (paper III-B: e_au, e_du, Err_pix) of ``view`` against ``target``:
-    ratio-test matches, then :func:`~onboard.control.observation.observe` with the scale vote."""
+    ratio-test matches, then :func:`~onboard.control.observation.observe` with the scale vote;
+    and which of the view's features were matched and kept as inliers."""
     ia, ib = match_ratio(view.features.descriptors, target.descriptors, ratio)
     f = view.features
     size = camera.angular_size(f.xy[ia], f.scale[ia])
-    return observe(view.query.canonical[ia], target.canonical[ib], camera, phi, t, params,
-                   focal_b=target.focal, log_scale=np.log(target.angular_size[ib] / size))
+    obs = observe(view.query.canonical[ia], target.canonical[ib], camera, phi, t, params,
+                  focal_b=target.focal, log_scale=np.log(target.angular_size[ib] / size))
+    return obs, FeatureMarks(view, ia, ia[obs.inlier_index])

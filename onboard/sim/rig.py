@@ -130,6 +130,9 @@ class SimRig:
         #: scripted bumps (sim times, s): the bumper is pressed for the first step past each one, as
         #: if something had walked into the robot (hardware-in-the-loop tests of the recovery)
         self.scripted_bumps: list[float] = []
+        #: scripted stalls (sim time windows, s): the wheels are held where they are and the motors
+        #: report a stall, as against an obstacle the bumper does not reach
+        self.scripted_stalls: list[tuple[float, float]] = []
         #: (time, true pose) after every advance: the ground-truth trajectory
         self.trajectory: list[tuple[float, Pose2D]] = [(self._t, start)]
         self.camera_model = CameraModel.from_config(cfg.camera)
@@ -172,6 +175,10 @@ class SimRig:
         scripted = bool(self.scripted_bumps) and now >= self.scripted_bumps[0]
         if scripted:
             self.scripted_bumps.pop(0)
+        stalled = any(start <= now < end for start, end in self.scripted_stalls)
+        self.sim.set_wheel_stall(left=stalled, right=stalled)
+        if stalled:
+            self.sim.true_pose = before
         if not self.world.is_free(after.x, after.y, self.radius):
             self.sim.true_pose = before
             if self.world.is_free(before.x, before.y, self.radius):

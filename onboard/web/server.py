@@ -42,6 +42,13 @@ log = logging.getLogger(__name__)
 
 PUSH_HZ = 10.0
 JPEG_QUALITY = 80
+#: how the frame marks (BGR colour, radius px, thickness; -1 = filled) all features, those matched
+#: to the vertex or waypoint, and the geometry's inliers; the page's legend names the same colours
+MARKS = (((0, 215, 255), 2, 1), ((40, 40, 230), 3, 1), ((60, 200, 40), 3, -1))
+
+
+def _count(points: Any) -> int:
+    return 0 if points is None else len(points)
 
 
 def parse_listen(text: str) -> tuple[str, int]:
@@ -194,7 +201,7 @@ class WebView:
             doc.update(seq=snap.seq, t=round(snap.t - self.telemetry.started, 3), mode=snap.mode,
                        status=snap.status,
                        record=asdict(snap.record), path=list(snap.path),
-                       features=0 if snap.keypoints is None else len(snap.keypoints))
+                       features=_count(snap.keypoints), matched=_count(snap.matched), inliers=_count(snap.inliers))
         doc["goal_answer"] = self.telemetry.goal_answer
         doc["trajectory"] = [[round(x, 3), round(y, 3)] for x, y in self.telemetry.trajectory()]
         doc["keyframes"] = [[v, round(x, 3), round(y, 3)] for v, x, y in self.telemetry.keyframes()]
@@ -216,9 +223,11 @@ class WebView:
         assert snap.image is not None
         img = snap.image if snap.image.ndim == 3 else cv2.cvtColor(snap.image, cv2.COLOR_GRAY2BGR)
         img = img.copy()
-        if snap.keypoints is not None:
-            for x, y in np.rint(np.asarray(snap.keypoints)[:, :2]).astype(int):
-                cv2.circle(img, (int(x), int(y)), 2, (0, 255, 255), 1, cv2.LINE_AA)
+        layers = (snap.keypoints, snap.matched, snap.inliers)
+        for points, (colour, radius, thickness) in zip(layers, MARKS, strict=True):
+            if points is not None:
+                for x, y in np.rint(np.asarray(points)[:, :2]).astype(int):
+                    cv2.circle(img, (int(x), int(y)), radius, colour, thickness, cv2.LINE_AA)
         ok, buf = cv2.imencode(".jpg", img, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
         data = bytes(buf) if ok else b""
         self._frame_cache = (snap.seq, data)

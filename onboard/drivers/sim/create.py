@@ -130,6 +130,10 @@ class SimCreate(SimRobot):
                                  | (WHEEL_OVERCURRENT_RIGHT if right_wheel else 0)
                                  | (MAIN_BRUSH_OVERCURRENT if main_brush else 0))
 
+    def set_wheel_stall(self, left: bool = False, right: bool = False) -> None:
+        """The wheel overcurrent bits of packet 14 (the main brush's bit is kept)."""
+        self.set_overcurrent(left, right, main_brush=bool(self.overcurrents & MAIN_BRUSH_OVERCURRENT))
+
     def set_cliffs(self, left: bool = False, front_left: bool = False, front_right: bool = False,
                    right: bool = False) -> None:
         """Cliff sensors that see a drop (held until changed)."""

@@ -125,6 +125,11 @@ class SimRobot(ABC):
         """Press (True) or release the left / right side of the bumper; held until changed."""
 
     @abstractmethod
+    def set_wheel_stall(self, left: bool = False, right: bool = False) -> None:
+        """Report the left / right wheel motor stalled (working against a load), as the robot's
+        own protocol does; held until changed."""
+
+    @abstractmethod
     def _feed(self, data: bytes) -> None:
         """Protocol parsing and immediate replies."""
 

@@ -128,7 +128,7 @@ class SimP3AT(SimRobot):
         with self._cond:
             self.rear_bumpers = (0x01 if left else 0) | (0x10 if right else 0)
 
-    def set_stall(self, left: bool = False, right: bool = False) -> None:
+    def set_wheel_stall(self, left: bool = False, right: bool = False) -> None:
         """The STALL bits of each side's motors (held until changed)."""
         with self._cond:
             self.stall = (left, right)

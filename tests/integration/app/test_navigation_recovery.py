@@ -20,14 +20,15 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pytest
 
 from onboard.app import LoopSettings, goal_query, run_navigation
 from onboard.clock import SimClock
 from onboard.config import Config
-from onboard.drivers.base import Pose2D
-from onboard.navigation import NavigationOutcome
+from onboard.drivers.base import STALL_HAZARD_S, Pose2D
+from onboard.navigation import NavigationMode, NavigationOutcome
 from onboard.runlog import RunLog, TickEntry, read_runlog
 from onboard.sim.pose import camera_pose
 from onboard.sim.render import render
@@ -95,8 +96,9 @@ def corridor(tmp_path_factory: pytest.TempPathFactory) -> Corridor:
 
 
 def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float, float]] = (),
-             cfg: Config | None = None, max_replans: int = 3) -> Run:
-    """One navigation run on a copy of the map; the camera covered in ``occlusions`` (sim s)."""
+             stalls: Sequence[tuple[float, float]] = (), cfg: Config | None = None, max_replans: int = 3) -> Run:
+    """One navigation run on a copy of the map; the camera covered in ``occlusions``, the wheels
+    held and stalled in ``stalls`` (sim s windows)."""
     cfg = cfg or corridor.cfg
     work.mkdir(parents=True, exist_ok=True)
     map_path = work / "map.sqlite"
@@ -104,6 +106,7 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
     clock = SimClock()
     rig = SimRig(f"recovery-{work.name}", cfg, corridor.world, clock, START, seed=1)
     rig.camera.occlusions = list(occlusions)
+    rig.scripted_stalls = list(stalls)
     try:
         with Mapper.open(map_path, rig.cfg) as mapper:
             goal = goal_query(corridor.goal_image, corridor.camera, cfg)
@@ -324,3 +327,51 @@ def test_timed_out_stages_replan_instead_of_sweeping_then_the_run_fails(corridor
         assert t.t - ticks[j].t > timeout - 1e-9, (t.record.event, stage)
         if t.record.event == "keep heading":
             assert stage == "1" and ticks[k + 1].record.stage == "2"
+
+
+# --------------------------------------------------------------------------------------------
+# a wheel stall
+
+
+def test_a_stall_while_driving_backs_away_and_replans_to_the_goal(corridor: Corridor, reference: Run,
+                                                                   tmp_path: Path) -> None:
+    """In stage 3 the wheels are held for 0.8 s (an obstacle below the bumper): the driver stops
+    the base once the stall has lasted STALL_HAZARD_S, and navigation treats it as a bump: back
+    away BACK_OFF_M by odometry, localize, re-plan, and reach the goal."""
+    first = entered(reference, "3") + 2
+    start, _ = cover(reference, first)
+    run = navigate(corridor, tmp_path, stalls=[(start, start + 0.8)])
+    ticks = run.log.ticks
+    k = run.first("stall")
+    assert STALL_HAZARD_S - 1e-9 <= ticks[k].t - start < 0.8  # the held stall stopped it, not a timeout
+    assert phases(ticks[:first]) == phases(reference.log.ticks[:first])  # as the reference until the fault
+    backed = run.first("backed off")
+    assert run.events[run.events.index("stall") + 1:][:2] == ["backed off", "localized"]
+    assert ticks[k].record.x is not None and ticks[backed].record.x is not None
+    assert ticks[k].record.x - ticks[backed].record.x >= NavigationMode.BACK_OFF_M - 0.02  # backed away
+    assert (run.outcome.stalls, run.outcome.bumps, run.outcome.replans) == (1, 0, 1)
+    reached_the_goal(run)
+
+
+def test_a_goal_photo_the_map_lacks_is_inserted_with_its_thumbnail(corridor: Corridor, tmp_path: Path) -> None:
+    """Paper IV-C: a goal image that does not localize becomes a vertex linked to the places it
+    verifies against, and (like every vertex) stores a thumbnail of the photo for map draw and
+    the web view. Localization is made to verify no candidate (vision.max_candidates 0) so the
+    insertion's own exhaustive verification is what links it."""
+    map_path = tmp_path / "map.sqlite"
+    shutil.copyfile(corridor.map_path, map_path)
+    cfg = dataclasses.replace(corridor.cfg, vision=dataclasses.replace(corridor.cfg.vision, max_candidates=0))
+    clock = SimClock()
+    rig = SimRig("goal-thumbnail", cfg, corridor.world, clock, START, seed=1)
+    try:
+        with Mapper.open(map_path, rig.cfg) as mapper:
+            goal = goal_query(corridor.goal_image, corridor.camera, cfg)
+            mode = NavigationMode(rig.robot, mapper, goal, goal_label=GOAL_LABEL, goal_image=corridor.goal_image)
+            mode.perception.close()
+            assert mode.goal_vertex == len(KEYFRAMES_X) and mapper.n_vertices == len(KEYFRAMES_X) + 1
+            thumb = mapper.store.thumbnail(mode.goal_vertex)
+    finally:
+        rig.close()
+    assert thumb is not None
+    image = cv2.imdecode(np.frombuffer(thumb, np.uint8), cv2.IMREAD_GRAYSCALE)
+    assert image is not None and image.shape[1] > 0

@@ -29,22 +29,14 @@ def drive_for(s: Stepped, seconds: float, v: float, w: float = 0.0) -> SafetySto
     return None
 
 
-def set_stall(s: Stepped, on: bool) -> None:
-    if isinstance(s.sim, SimP3AT):
-        s.sim.set_stall(left=on)
-    else:
-        assert isinstance(s.sim, SimCreate)
-        s.sim.set_overcurrent(left_wheel=on)
-
-
 @pytest.mark.parametrize("kind", KINDS)
 def test_a_stall_blip_is_reported_but_does_not_stop(kind: str) -> None:
     with stepped(kind) as s:
         assert drive_for(s, 1.0, 0.2) is None
-        set_stall(s, True)
+        s.sim.set_wheel_stall(left=True)
         assert drive_for(s, STALL_HAZARD_S - 0.2, 0.2) is None
         assert s.base.sensors().stall and s.base.safety is None
-        set_stall(s, False)
+        s.sim.set_wheel_stall(left=False)
         assert drive_for(s, 0.5, 0.2) is None
         assert not s.base.sensors().stall and s.base.safety is None
         assert s.sim.wheel_speeds[0] > 0.1
@@ -54,7 +46,7 @@ def test_a_stall_blip_is_reported_but_does_not_stop(kind: str) -> None:
 def test_a_held_stall_stops_the_wheels_and_latches(kind: str) -> None:
     with stepped(kind) as s:
         assert drive_for(s, 1.0, 0.2) is None
-        set_stall(s, True)
+        s.sim.set_wheel_stall(left=True)
         err = drive_for(s, 2 * STALL_HAZARD_S, 0.2)
         assert err is not None and err.cause == "stall"
         assert s.base.safety is not None and stop_commanded(s.sim)
@@ -63,7 +55,7 @@ def test_a_held_stall_stops_the_wheels_and_latches(kind: str) -> None:
         s.base.clear_safety()  # the caller backs away; the stall timer starts again while driving
         assert drive_for(s, 0.2, -0.1) is None
         assert drive_for(s, 2 * STALL_HAZARD_S, -0.1) is not None  # still stalled: stops again
-        set_stall(s, False)
+        s.sim.set_wheel_stall(left=False)
         s.base.clear_safety()
         assert drive_for(s, 1.0, -0.1) is None
         assert s.sim.wheel_speeds[0] < 0

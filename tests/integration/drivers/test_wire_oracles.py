@@ -110,7 +110,7 @@ def test_p3at_simulator_sends_the_hand_laid_sip_for_a_known_state() -> None:
         sim.feed(h(wire))
     sim.read_output()
     sim.odometry = Pose2D(291.0, 1110.0, math.radians(45))  # mm, mm, rad
-    sim.set_stall(left=True)
+    sim.set_wheel_stall(left=True)
     sim.set_bump(left=True)  # front segment 1
     sim.rear_bumpers = 0x01
     sim.advance(0.1)

@@ -167,3 +167,26 @@ def test_err_pix_does_not_mistake_a_leftover_yaw_for_a_translation(phi_deg: floa
     # the raw vote is off by the yaw, and the first-order slope takes it back out
     assert abs(turned.err_pix0 - aligned.err_pix0) > 1.0
     assert turned.err_pix0 - turned.yaw_R * turned.err_pix_per_yaw == pytest.approx(aligned.err_pix, rel=0.05)
+
+
+def test_inlier_index_names_the_rows_the_geometry_kept() -> None:
+    """``inlier_index`` (what the live view marks) holds the rows of the given matches that fit
+    the two views, not the rows corrupted into wrong matches; rows dropped as NaN keep their
+    place in the numbering."""
+    rng = np.random.default_rng(3)
+    P = _points(rng)
+    actual = CameraPose(0.0, 0.0, 0.3, math.radians(8.0), math.radians(5.0))
+    desired = CameraPose(1.5, 0.3, 0.9, 0.0, math.radians(-20.0))
+    cam_a, cam_d = replace(ACTUAL, tilt_rad=actual.tilt_rad), replace(DESIRED, tilt_rad=desired.tilt_rad)
+    pa, sa = project(P, actual, cam_a)
+    pd, sd = project(P, desired, cam_d)
+    xa, xd = cam_a.to_canonical(pa[sa & sd]), cam_d.to_canonical(pd[sa & sd])
+    wrong = rng.choice(len(xa), 30, replace=False)
+    xd[wrong] = xd[rng.permutation(wrong)]  # 30 wrong pairs
+    xa[5] = np.nan  # a ray behind the camera: dropped before the estimate, row 5 stays unused
+    obs = observe(xa, xd, cam_a, 0.0, 0.0, PARAMS, focal_b=cam_d.fx)
+    kept = set(obs.inlier_index.tolist())
+    assert obs.status == "ok" and len(kept) == obs.inliers
+    assert 5 not in kept and len(kept & set(wrong.tolist())) <= 2
+    right = set(range(len(xa))) - set(wrong.tolist()) - {5}
+    assert len(kept & right) >= 0.9 * len(right)

@@ -138,7 +138,7 @@ def test_a_second_client_on_an_open_robot_hears_sips_and_close_resets() -> None:
 def test_bumpers_and_stall_in_sips() -> None:
     sim = opened()
     sim.set_bump(left=True)
-    sim.set_stall(right=True)
+    sim.set_wheel_stall(right=True)
     sim.advance(0.1)
     sip = arcos.decode_sip(packets(sim)[-1])
     assert sip.front_bumpers == 0x01 and sip.right_stall and not sip.left_stall
