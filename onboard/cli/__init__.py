@@ -13,6 +13,7 @@ import sys
 from collections.abc import Sequence
 
 from onboard import __version__
+from onboard.cli.args import number_list_values
 from onboard.cli.family import register_modules
 from onboard.cli.output import end_status
 from onboard.errors import OnboardError, UserInputError
@@ -60,7 +61,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(number_list_values(sys.argv[1:] if argv is None else argv))
     handler = getattr(args, "handler", None)
     if handler is None:
         parser.print_help()

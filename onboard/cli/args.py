@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 import math
 import os
+import re
+from collections.abc import Sequence
 from pathlib import Path
 
 from onboard.errors import UserInputError
@@ -65,6 +67,32 @@ def intrinsics(text: str) -> str:
     except ValueError as err:
         raise argparse.ArgumentTypeError(str(err)) from None
     return text
+
+
+#: options whose value is a comma-separated list of numbers, which may start with '-'
+NUMBER_LIST_OPTIONS = ("--intrinsics", "--pose")
+_NEGATIVE_START = re.compile(r"-[\d.]|-(nan|inf)", re.IGNORECASE)
+
+
+def number_list_values(argv: Sequence[str]) -> list[str]:
+    """``argv`` with ``--intrinsics -500,1,1,1`` joined into ``--intrinsics=-500,1,1,1``.
+
+    argparse takes a word that starts with '-' for an option unless it is one plain negative
+    number, so a list like ``-500,1,1,1`` after :data:`NUMBER_LIST_OPTIONS` would be "expected
+    one argument"; joined, the option's type checks the value and names what is wrong with it.
+    """
+    out: list[str] = []
+    words = list(argv)
+    k = 0
+    while k < len(words):
+        word = words[k]
+        if word in NUMBER_LIST_OPTIONS and k + 1 < len(words) and _NEGATIVE_START.match(words[k + 1]):
+            out.append(f"{word}={words[k + 1]}")
+            k += 2
+            continue
+        out.append(word)
+        k += 1
+    return out
 
 
 CPU_SCALE_HELP = ("simulated runs: charge perception's measured CPU time times K (0 = free compute, the default; "

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 
-from onboard.cli import main
-from onboard.cli.args import picture_path
+from onboard.cli import build_parser, main
+from onboard.cli.args import number_list_values, picture_path
 
 SEEDED = [["sim", "mission"], ["sim", "campaign"], ["sim", "servo"], ["sim", "device", "create2"], ["demo"],
           ["bench", "render"], ["bench", "perception"], ["bench", "localize"]]
@@ -85,6 +86,28 @@ def test_intrinsics_are_four_finite_positive_numbers(value: str, capsys: pytest.
         main(["geometry", "a.png", "b.png", f"--intrinsics={value}"])  # '=': argparse takes a leading '-'
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "argument --intrinsics" in err and "four numbers > 0" in err, err
+
+
+@pytest.mark.parametrize("value", ["-500,1,1,1", "-500,300,160,120", "-nan,1,1,1", "-.5,1,1,1", "nan,1,1,1"])
+def test_intrinsics_starting_with_a_minus_are_checked_not_taken_for_an_option(
+        value: str, capsys: pytest.CaptureFixture[str]) -> None:
+    with pytest.raises(SystemExit) as exc:
+        main(["geometry", "a.png", "b.png", "--intrinsics", value])  # a space, no '='
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "expected one argument" not in err, err
+    assert f"intrinsics {value!r}: expected FX,FY,CX,CY, four numbers > 0" in err, err
+
+
+def test_a_negative_pose_after_a_space_is_a_pose() -> None:
+    args = build_parser().parse_args(number_list_values(["snap", "--config", "c.yaml", "-o", "g.png",
+                                                         "--pose", "-1.5,2,-90"]))
+    assert (args.pose.x, args.pose.y, args.pose.theta) == (-1.5, 2.0, pytest.approx(-math.pi / 2))
+
+
+def test_only_number_list_options_are_joined_with_their_value() -> None:
+    argv = ["geometry", "--intrinsics", "-1,2,3,4", "--seed", "-1", "--pose", "--json", "-v"]
+    assert number_list_values(argv) == ["geometry", "--intrinsics=-1,2,3,4", "--seed", "-1", "--pose", "--json",
+                                        "-v"]
 
 
 @pytest.mark.parametrize("value", ["-5", "nan", "0", "inf", "soon"])
