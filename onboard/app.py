@@ -18,9 +18,11 @@ every exit path: the loop's emergency stop, its shutdown callbacks and :meth:`Ro
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -30,7 +32,7 @@ from numpy.typing import NDArray
 from onboard.clock import Clock
 from onboard.config import Config
 from onboard.drivers import open_base, open_camera, open_pan
-from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
+from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit, Pose2D
 from onboard.loop import Loop, LoopReport, Tick
 from onboard.navigation import NavigationMode, NavigationOutcome, Phase
 from onboard.perception import Perception
@@ -44,6 +46,7 @@ from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor
 from onboard.vision.localize import LocalizeResult, Query
 from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import VertexPose
 
 log = logging.getLogger(__name__)
 
@@ -92,6 +95,8 @@ class MappingMode:
         self.vertex: int | None = None
         self.keyframes = 0
         self.hazard: str | None = None
+        #: the odometry frame of this run's keyframe poses: the robot, and when its run started
+        self.odometry_frame = f"{robot.cfg.robot.name} {datetime.now(UTC).isoformat(timespec='milliseconds')}"
 
     def status(self) -> str:
         return (f"vertex {self.vertex if self.vertex is not None else '-'}, {self.mapper.n_vertices} vertices, "
@@ -106,13 +111,18 @@ class MappingMode:
         return (f"mapping: vertex {vertex} can be a goal once this map is done: onboard run --mode navigate "
                 f"--map {self.mapper.store.path} --goal-vertex {vertex}")
 
-    def map_frame(self, frame: Frame) -> LocalizeResult:
-        """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`)."""
-        return self.mapper.process(self.perception.see(frame).query, f"frame {frame.seq}", image=frame.image)
+    def map_frame(self, frame: Frame, pose: Pose2D | None = None) -> LocalizeResult:
+        """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`);
+        a keyframe keeps ``pose``, the odometry when the frame was grabbed."""
+        where = None if pose is None else VertexPose(self.odometry_frame, pose.x, pose.y, pose.theta)
+        return self.mapper.process(self.perception.see(frame).query, f"frame {frame.seq}", image=frame.image,
+                                   pose=where)
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
-        obs = self.perception.exchange(tick, self.perception.grab(tick), self.map_frame)
+        frame = self.perception.grab(tick)
+        job = functools.partial(self.map_frame, pose=robot.base.odometry())  # where the robot is as it sees
+        obs = self.perception.exchange(tick, frame, job)
         res = obs.result if obs is not None else None
         if res is not None:
             if res.vertex is not None:

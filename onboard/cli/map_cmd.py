@@ -17,6 +17,7 @@ from numpy.typing import NDArray
 
 from onboard.cli.args import config_overrides, picture_path
 from onboard.cli.frames import camera_image
+from onboard.cli.map_draw import THUMB_MAX, draw_graph
 from onboard.cli.output import emit_json, progress, table
 from onboard.config import Config, load_config
 from onboard.errors import InputFileError, MapFileError
@@ -294,74 +295,15 @@ def _merge(args: argparse.Namespace) -> int:
 
 # drawing --------------------------------------------------------------------------------------
 
-CELL = 150  # px per vertex on the canvas side (before the sqrt)
-THUMB_MAX = 200  # above this many vertices, dots instead of thumbnails
-THUMB_BOX = 120  # px: a drawn thumbnail's longer side at most
-
 
 def _draw(args: argparse.Namespace) -> int:
     out = Path(args.out)
     with MapStore.open(args.map, readonly=True) as store:
-        vertices = [(v.id, v.source) for v in store.vertex_records()]
+        vertices = store.vertex_records()
         edges = store.edges()
-        thumbs = {v: store.thumbnail(v) for v, _ in vertices} if len(vertices) <= THUMB_MAX else {}
-    canvas = draw_graph(vertices, edges, thumbs)
-    if not cv2.imwrite(str(out), canvas):
+        thumbs = {v.id: store.thumbnail(v.id) for v in vertices} if len(vertices) <= THUMB_MAX else {}
+    drawing = draw_graph(vertices, edges, thumbs)
+    if not cv2.imwrite(str(out), drawing.image):
         raise InputFileError(f"{out}: cannot write the picture (check the directory and the .png suffix)")
     print(f"{out}: {len(vertices)} vertices, {len(edges)} edges")
     return 0
-
-
-def draw_graph(vertices: list[tuple[int, str]], edges: list[tuple[int, int, int]],
-               thumbs: dict[int, bytes | None]) -> NDArray[np.uint8]:
-    """The appearance graph: thumbnails at spring-layout positions, edges labelled with inliers."""
-    g = nx.Graph()
-    g.add_nodes_from(v for v, _ in vertices)
-    g.add_weighted_edges_from(edges)
-    n = max(1, len(vertices))
-    side = int(min(6000, max(900, CELL * math.sqrt(n) * 1.6)))
-    pos = nx.circular_layout(g) if n > 500 else nx.spring_layout(g, seed=0, k=2.0 / math.sqrt(n), iterations=200)
-    xy = np.array([pos[v] for v, _ in vertices]).reshape(-1, 2)
-    lo, hi = xy.min(axis=0), xy.max(axis=0)
-    margin = 80
-    px = margin + (xy - lo) / np.maximum(hi - lo, 1e-9) * (side - 2 * margin)
-    at = {v: (int(px[i, 0]), int(px[i, 1])) for i, (v, _) in enumerate(vertices)}
-    canvas = np.full((side, side, 3), 255, np.uint8)
-    wmax = max((w for *_, w in edges), default=1)
-    for a, b, w in edges:
-        cv2.line(canvas, at[a], at[b], (160, 120, 60), 1 + int(4 * w / wmax), cv2.LINE_AA)
-    for a, b, w in edges:
-        mid = ((at[a][0] + at[b][0]) // 2, (at[a][1] + at[b][1]) // 2)
-        _label(canvas, str(w), mid, (30, 30, 200))
-    for v, _source in vertices:
-        x, y = at[v]
-        data = thumbs.get(v)
-        img = _fit(cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)) if data else None
-        if img is None:
-            cv2.circle(canvas, (x, y), 6, (40, 40, 40), -1, cv2.LINE_AA)
-        else:
-            h, w = img.shape[:2]
-            x0 = int(np.clip(x - w // 2, 0, side - w))
-            y0 = int(np.clip(y - h // 2, 0, side - h))
-            canvas[y0:y0 + h, x0:x0 + w] = img
-            cv2.rectangle(canvas, (x0, y0), (x0 + w - 1, y0 + h - 1), (40, 40, 40), 1)
-        _label(canvas, str(v), (x, y - 44 if data else y - 10), (0, 0, 0))
-    _label(canvas, f"{len(vertices)} vertices, {len(edges)} edges (labels: inliers)", (side // 2, 24), (0, 0, 0))
-    return canvas
-
-
-def _fit(img: NDArray[np.uint8] | None) -> NDArray[np.uint8] | None:
-    """A thumbnail scaled down to fit THUMB_BOX (a map from elsewhere may store any size)."""
-    if img is None or max(img.shape[:2]) <= THUMB_BOX:
-        return img
-    f = THUMB_BOX / max(img.shape[:2])
-    return cv2.resize(img, (max(1, round(img.shape[1] * f)), max(1, round(img.shape[0] * f))),
-                      interpolation=cv2.INTER_AREA)
-
-
-def _label(canvas: NDArray[np.uint8], text: str, at: tuple[int, int], color: tuple[int, int, int]) -> None:
-    font, scale, thick = cv2.FONT_HERSHEY_SIMPLEX, 0.5, 1
-    (tw, th), _ = cv2.getTextSize(text, font, scale, thick)
-    x, y = at[0] - tw // 2, at[1] + th // 2
-    cv2.rectangle(canvas, (x - 2, y - th - 2), (x + tw + 2, y + 3), (255, 255, 255), -1)
-    cv2.putText(canvas, text, (x, y), font, scale, color, thick, cv2.LINE_AA)

@@ -57,8 +57,10 @@ class Labels:
         """Keep labels out of ``rect`` (a legend, a title)."""
         self.placed.append(("", rect))
 
-    def add(self, anchor: tuple[int, int], text: str, color: Color, gap: int = 4, scale: float = SMALL) -> bool:
-        """Draw ``text`` near ``anchor`` where it overlaps no other label; False if there is no room."""
+    def add(self, anchor: tuple[int, int], text: str, color: Color, gap: int = 4, scale: float = SMALL,
+            clear: int = 0) -> bool:
+        """Draw ``text`` near ``anchor`` where it overlaps no other label, nor comes within ``clear``
+        pixels of one (numbers side by side would read as one); False if there is no room."""
         w, h, base = text_box(text, scale)
         u, v = anchor
         height, width = self.image.shape[:2]
@@ -69,7 +71,8 @@ class Labels:
                 rect = (x0 - 1, y0 - 1, x0 + w + 1, y0 + h + base + 1)
                 if rect[0] < 0 or rect[1] < 0 or rect[2] > width or rect[3] > height:
                     continue
-                if any(overlaps(rect, r) for _, r in self.placed):
+                near = (rect[0] - clear, rect[1] - clear, rect[2] + clear, rect[3] + clear)
+                if any(overlaps(near, r) for _, r in self.placed):
                     continue
                 x0r, y0r, x1r, y1r = rect
                 patch = self.image[y0r:y1r, x0r:x1r]

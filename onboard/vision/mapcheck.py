@@ -51,10 +51,13 @@ class MapLimits:
 
 LIMITS = MapLimits()
 
+#: a vertex's odometry pose: the odometry frame's name, x, y (m), theta (rad); all NULL when unknown
+POSE_COLUMNS = ("odom_frame", "odom_x", "odom_y", "odom_theta")
 #: table -> columns, as the schema (mapstore.SCHEMA) declares them
 COLUMNS = {
     "meta": ("key", "value"),
-    "vertices": ("id", "source", "robot", "camera", "created", "app_start", "app_count", "thumbnail"),
+    "vertices": ("id", "source", "robot", "camera", "created", "app_start", "app_count", "thumbnail",
+                 *POSE_COLUMNS),
     "features": ("id", "descriptor"),
     "appearances": ("id", "feature", "vertex", "px", "py", "x0", "y0", "scale", "orientation"),
     "edges": ("a", "b", "inliers"),
@@ -158,6 +161,22 @@ def vertex_fields(row: tuple[Any, ...], where: str) -> tuple[int, str, str, Came
     return vid, source, robot, cam, float(created), app_start, app_count
 
 
+def pose_fields(row: tuple[Any, ...], where: str) -> tuple[str, float, float, float] | None:
+    """(odometry frame, x, y, theta) of a vertex's pose columns, checked; None when all are NULL
+    (a vertex from an image folder, a goal photo, or a map made before poses were stored)."""
+    frame, *xyt = row
+    if frame is None and all(v is None for v in xyt):
+        return None
+    if not (isinstance(frame, str) and 0 < len(frame) <= LIMITS.text_chars):
+        raise MapDamagedError(f"{where}: odom_frame {repr(frame)[:40]} must be text of 1..{LIMITS.text_chars} "
+                              f"characters when the pose is given (or the four pose columns all NULL)")
+    for name, v in zip(POSE_COLUMNS[1:], xyt, strict=True):
+        if not (_number(v) and abs(v) <= LIMITS.coordinate_abs):
+            raise MapDamagedError(f"{where}: {name} = {v!r}, expected a finite number within "
+                                  f"{LIMITS.coordinate_abs:g} (or the four pose columns all NULL)")
+    return frame, float(xyt[0]), float(xyt[1]), float(xyt[2])
+
+
 def check_keyframe(where: str, descriptors: NDArray[Any], pixel: NDArray[Any], canonical: NDArray[Any],
                    scale: NDArray[Any], orientation: NDArray[Any]) -> None:
     """A keyframe's arrays as they will be stored: uint8 (N, 128) descriptors of the new
@@ -226,14 +245,22 @@ def index_cache_limit(features: int) -> int:
 # the check on open ----------------------------------------------------------------------------
 
 
-def _first(conn: sqlite3.Connection, sql: str, params: tuple[Any, ...] = ()) -> tuple[Any, ...] | None:
+def _first(conn: sqlite3.Connection, sql: str,
+           params: tuple[Any, ...] | dict[str, Any] = ()) -> tuple[Any, ...] | None:
     row = conn.execute(sql, params).fetchone()
     return tuple(row) if row is not None else None
+
+
+def has_pose_columns(conn: sqlite3.Connection) -> bool:
+    """Whether the vertices table has the pose columns (a map made before them has not)."""
+    return tuple(r[1] for r in conn.execute("PRAGMA table_info(vertices)"))[-len(POSE_COLUMNS):] == POSE_COLUMNS
 
 
 def _check_columns(conn: sqlite3.Connection, where: str) -> None:
     for table, columns in COLUMNS.items():
         have = tuple(r[1] for r in conn.execute(f"PRAGMA table_info({table})"))
+        if table == "vertices" and have == columns[:-len(POSE_COLUMNS)]:
+            continue  # a map made before vertices had poses: they are all unknown
         if have != columns:
             raise MapDamagedError(f"{where}: table {table} has columns {', '.join(have) or '(none)'}, "
                                   f"expected {', '.join(columns)}")
@@ -271,8 +298,25 @@ def _check_vertices(conn: sqlite3.Connection, where: str, n_app: int) -> None:
             raise MapDamagedError(f"{where}: vertices row {vid}: appearances start at {start}, expected {expect} "
                                   f"(each vertex's appearances follow the previous one's)")
         expect += count
+    if has_pose_columns(conn):
+        _check_poses(conn, where)
     if expect != n_app:
         raise MapDamagedError(f"{where}: the vertices own {expect} appearances, the appearances table has {n_app}")
+
+
+def _check_poses(conn: sqlite3.Connection, where: str) -> None:
+    """One scan for the first vertex whose pose is neither all NULL nor a frame name and three
+    finite numbers (REAL affinity stores every number as real; SQLite stores NaN as NULL)."""
+    xyt = POSE_COLUMNS[1:]
+    unknown = " AND ".join(f"{c} IS NULL" for c in POSE_COLUMNS)
+    known = " AND ".join(["typeof(odom_frame) = 'text'", "length(odom_frame) BETWEEN 1 AND :chars",
+                          *(f"typeof({c}) = 'real' AND abs({c}) <= :lim" for c in xyt)])
+    row = _first(conn, f"SELECT id, {', '.join(POSE_COLUMNS)} FROM vertices WHERE NOT (({unknown}) OR ({known})) "
+                 "LIMIT 1", {"chars": LIMITS.text_chars, "lim": LIMITS.coordinate_abs})
+    if row is not None:
+        pose_fields(row[1:], f"{where}: vertices row {row[0]}")
+        raise MapDamagedError(f"{where}: vertices row {row[0]}: the pose is neither an odometry frame name with "
+                              f"three finite numbers nor all NULL")
 
 
 def _check_features(conn: sqlite3.Connection, where: str) -> int:

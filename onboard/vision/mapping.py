@@ -37,7 +37,7 @@ from onboard.vision.features import FeatureExtractor, Features
 from onboard.vision.geometry import RansacParams
 from onboard.vision.graph import AppearanceGraph
 from onboard.vision.localize import Evidence, Localizer, LocalizeResult, Query, result_from
-from onboard.vision.mapstore import Appearances, MapStore, VertexRecord
+from onboard.vision.mapstore import Appearances, MapStore, VertexPose, VertexRecord
 
 log = logging.getLogger(__name__)
 
@@ -208,18 +208,20 @@ class Mapper:
         return self.localizer.localize(self.query(frame, camera), self.n_vertices, refine)[0]
 
     def process(self, frame: Frame, source: str, camera: CameraModel | None = None, *,
-                image: NDArray[np.uint8] | None = None) -> LocalizeResult:
+                image: NDArray[np.uint8] | None = None, pose: VertexPose | None = None) -> LocalizeResult:
         """Localize, and insert the frame as a keyframe when the policy says so (one transaction).
 
         ``image``: the camera image the features came from, when ``frame`` is only features (the
         robot's loop hands a Query); a new vertex stores its thumbnail for ``map draw``.
+        ``pose``: the robot's odometry when the frame was taken (the robot's loop knows it); a
+        new vertex stores it, and ``map draw`` lays the map out by it.
         """
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
         if res.status == "no_features" or len(q) < self.vision.keyframe.min_features:
             return res
         if ev is None:  # empty map: the first keyframe
-            return self._insert(q, source, None, _picture(frame, image), res.status)
+            return self._insert(q, source, None, _picture(frame, image), res.status, pose=pose)
         kf = self.vision.keyframe
         if res.inliers > kf.max_shared_features:
             return res  # a vertex already shows this view
@@ -232,21 +234,22 @@ class Mapper:
                 return res
             if link.inliers > kf.max_shared_features:
                 return result_from(ev, self.params.min_inliers)
-        return self._insert(q, source, ev, _picture(frame, image), res.status)
+        return self._insert(q, source, ev, _picture(frame, image), res.status, pose=pose)
 
     def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
                robot: str | None = None, thumbnail: bytes | None = None, *,
-               image: NDArray[np.uint8] | None = None) -> LocalizeResult:
+               image: NDArray[np.uint8] | None = None, pose: VertexPose | None = None) -> LocalizeResult:
         """Insert a frame as a vertex regardless of the keyframe policy (map merge, goals).
 
         The vertex's thumbnail: ``thumbnail`` as given (merge copies it), else made from ``image``
-        or from ``frame`` when that is an image.
+        or from ``frame`` when that is an image. ``pose``: where odometry put the robot when the
+        frame was taken, when known (merge copies it; a goal photo has none).
         """
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
         if res.status == "no_features":
             return res
-        return self._insert(q, source, ev, _picture(frame, image), res.status, robot, thumbnail)
+        return self._insert(q, source, ev, _picture(frame, image), res.status, robot, thumbnail, pose)
 
     def add_edges(self, edges: list[tuple[int, int, int]]) -> None:
         """Join existing vertices (a, b, inliers) in one transaction (map merge)."""
@@ -259,7 +262,8 @@ class Mapper:
             self._add_edge(a, b, w)
 
     def _insert(self, q: Query, source: str, ev: Evidence | None, picture: NDArray[np.uint8] | None, status: str,
-                robot: str | None = None, thumbnail: bytes | None = None) -> LocalizeResult:
+                robot: str | None = None, thumbnail: bytes | None = None,
+                pose: VertexPose | None = None) -> LocalizeResult:
         if self.store.readonly:
             raise MapFileError(f"{self.store.path}: opened read-only, cannot insert a vertex")
         vid = len(self.vertices)
@@ -280,7 +284,7 @@ class Mapper:
         f = q.features
         apps = Appearances(feature, f.xy[rows].astype(np.float64), q.canonical[rows],
                            f.scale[rows].astype(np.float64), f.orientation[rows].astype(np.float64))
-        rec = VertexRecord(vid, source, robot or self.robot, q.camera, time.time(), self.db.n_appearances, n)
+        rec = VertexRecord(vid, source, robot or self.robot, q.camera, time.time(), self.db.n_appearances, n, pose)
         self.store.write_vertex(rec, f.descriptors[new_q], first_new, apps,
                                 [(vid, v, w) for v, w in edges], thumbnail or make_thumbnail(picture))
         # committed: now the in-memory map follows

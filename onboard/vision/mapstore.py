@@ -1,7 +1,9 @@
 """The map file: one SQLite database (stdlib sqlite3, WAL), schema of DESIGN.md section 4.
 
 Tables: ``meta`` (schema version, feature settings, creating robot and camera), ``vertices``
-(source, robot, camera model, the contiguous range of its appearances, a small JPEG thumbnail),
+(source, robot, camera model, the contiguous range of its appearances, a small JPEG thumbnail,
+and the robot's odometry pose where it took the keyframe: the name of that odometry frame, x, y,
+theta; NULL when unknown),
 ``features`` (descriptor BLOB of 128 uint8), ``appearances`` (feature, vertex, pixel x/y, canonical
 zero-tilt normalized x/y, scale, orientation), ``edges`` (a < b, inliers). ``index_cache`` is
 not map data: the serialized HNSW graph written on a clean close, so opening a 1M-feature map
@@ -24,6 +26,8 @@ writer is running and none crashed): nothing is locked, created or written, so a
 read-only directory or a read-only file reads, and no ``-shm`` is left behind (``mode=ro``
 would create ``-wal``/``-shm`` and, being unable to checkpoint, leave them). With a ``-wal``
 present they use ``mode=ro``, which reads the log's committed keyframes through ``-shm``.
+A map made before vertices had poses opens as it is (every pose unknown); a writable open adds
+the (NULL) pose columns, so the keyframes it adds keep theirs.
 A writable open proves it can write (a rolled-back update) before the robot drives, and a full
 disk or read-only place is a :class:`MapWriteError`, never a bare ``sqlite3`` error.
 """
@@ -47,9 +51,13 @@ from numpy.typing import NDArray
 from onboard.errors import MapDamagedError, MapFileError, MapWriteError
 from onboard.vision.camera import CameraModel
 from onboard.vision.mapcheck import (
+    COLUMNS,
+    POSE_COLUMNS,
     camera_record,
     check_keyframe,
+    has_pose_columns,
     index_cache_limit,
+    pose_fields,
     thumbnail_problem,
     validate_open,
     vertex_fields,
@@ -66,7 +74,8 @@ SCHEMA = """
 CREATE TABLE meta (key TEXT PRIMARY KEY, value TEXT NOT NULL);
 CREATE TABLE vertices (
   id INTEGER PRIMARY KEY, source TEXT NOT NULL, robot TEXT NOT NULL, camera TEXT NOT NULL,
-  created REAL NOT NULL, app_start INTEGER NOT NULL, app_count INTEGER NOT NULL, thumbnail BLOB);
+  created REAL NOT NULL, app_start INTEGER NOT NULL, app_count INTEGER NOT NULL, thumbnail BLOB,
+  odom_frame TEXT, odom_x REAL, odom_y REAL, odom_theta REAL);
 CREATE TABLE features (id INTEGER PRIMARY KEY, descriptor BLOB NOT NULL CHECK (length(descriptor) = 128));
 CREATE TABLE appearances (
   id INTEGER PRIMARY KEY, feature INTEGER NOT NULL REFERENCES features(id),
@@ -95,8 +104,23 @@ def camera_from_dict(d: dict[str, Any]) -> CameraModel:
 
 
 @dataclass(frozen=True)
+class VertexPose:
+    """Where the robot was, by its own odometry, when it took a keyframe.
+
+    ``frame`` names the odometry frame (one robot's mapping run: the robot and when the run
+    started): poses in the same frame are comparable, poses in different frames are not.
+    """
+
+    frame: str
+    x: float  # m
+    y: float  # m
+    theta: float  # rad, CCW from the frame's x axis
+
+
+@dataclass(frozen=True)
 class VertexRecord:
-    """A vertex as stored: where its image came from, who took it, with which camera."""
+    """A vertex as stored: where its image came from, who took it, with which camera, and where
+    the robot's odometry put it (None: unknown)."""
 
     id: int
     source: str
@@ -105,6 +129,7 @@ class VertexRecord:
     created: float
     app_start: int
     app_count: int
+    pose: VertexPose | None = None
 
 
 @dataclass(frozen=True)
@@ -141,6 +166,8 @@ class MapStore:
         self.readonly = readonly
         self._conn: sqlite3.Connection | None = conn
         self.meta = meta
+        #: whether the file has the vertices' pose columns (a map made before them has not)
+        self.has_poses = has_pose_columns(conn)
 
     # life cycle -------------------------------------------------------------------------------
 
@@ -198,6 +225,7 @@ class MapStore:
             meta = _check(conn, p, check)
             if not readonly:
                 _probe_write(conn)
+                _add_pose_columns(conn)
             return cls(p, conn, readonly, meta)
         except BaseException as err:
             if conn is not None:
@@ -281,8 +309,10 @@ class MapStore:
 
     def vertex_records(self) -> list[VertexRecord]:
         """Every vertex (id, source, robot, camera, appearance range), checked."""
-        rows = self._query("SELECT id, source, robot, camera, created, app_start, app_count FROM vertices ORDER BY id")
-        return [VertexRecord(*vertex_fields(tuple(r), f"{self.path}: vertices row {r[0]}")) for r in rows]
+        pose = f", {', '.join(POSE_COLUMNS)}" if self.has_poses else ""
+        rows = self._query(f"SELECT id, source, robot, camera, created, app_start, app_count{pose} FROM vertices "
+                           "ORDER BY id")
+        return [_vertex_record(tuple(r), f"{self.path}: vertices row {r[0]}") for r in rows]
 
     def vertex_appearances(self, vertex: VertexRecord) -> tuple[Appearances, NDArray[np.uint8]]:
         """The appearances of one vertex and their features' descriptors."""
@@ -365,6 +395,10 @@ class MapStore:
             raise MapFileError(f"{self.path}: opened read-only")
         check_keyframe(f"keyframe {vertex.id} for {self.path}", new_descriptors, appearances.pixel,
                        appearances.canonical, appearances.scale, appearances.orientation)
+        pose = vertex.pose
+        pose_row = (None, None, None, None) if pose is None else (pose.frame, pose.x, pose.y, pose.theta)
+        if pose is not None:
+            pose_fields(pose_row, f"keyframe {vertex.id} for {self.path}")
         if thumbnail is not None and (problem := thumbnail_problem(thumbnail)) is not None:
             log.warning("keyframe %d for %s: thumbnail dropped: %s", vertex.id, self.path, problem)
             thumbnail = None
@@ -376,9 +410,10 @@ class MapStore:
                      float(appearances.orientation[i])) for i in range(len(appearances))]
         try:
             with _transaction(conn):
-                conn.execute("INSERT INTO vertices VALUES (?, ?, ?, ?, ?, ?, ?, ?)",
+                conn.execute(f"INSERT INTO vertices ({', '.join(COLUMNS['vertices'])}) VALUES "
+                             f"({', '.join('?' * len(COLUMNS['vertices']))})",
                              (vertex.id, vertex.source, vertex.robot, json.dumps(camera_to_dict(vertex.camera)),
-                              vertex.created, vertex.app_start, vertex.app_count, thumbnail))
+                              vertex.created, vertex.app_start, vertex.app_count, thumbnail, *pose_row))
                 conn.executemany("INSERT INTO features VALUES (?, ?)",
                                  [(first_new_feature + i, d.tobytes()) for i, d in enumerate(new_descriptors)])
                 conn.executemany("INSERT INTO appearances VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", app_rows)
@@ -444,6 +479,21 @@ def _probe_write(conn: sqlite3.Connection) -> None:
         conn.execute("UPDATE meta SET value = value WHERE key = 'schema_version'")
     finally:
         conn.execute("ROLLBACK")
+
+
+def _add_pose_columns(conn: sqlite3.Connection) -> None:
+    """A map made before vertices had poses gets the (NULL) pose columns, so new keyframes keep theirs."""
+    if has_pose_columns(conn):
+        return
+    with _transaction(conn):
+        for column, kind in zip(POSE_COLUMNS, ("TEXT", "REAL", "REAL", "REAL"), strict=True):
+            conn.execute(f"ALTER TABLE vertices ADD COLUMN {column} {kind}")
+
+
+def _vertex_record(row: tuple[Any, ...], where: str) -> VertexRecord:
+    """A vertices row (id .. app_count, then the pose columns when the file has them), checked."""
+    pose = pose_fields(row[7:], where) if len(row) > 7 else None
+    return VertexRecord(*vertex_fields(row[:7], where), pose=None if pose is None else VertexPose(*pose))
 
 
 def _sqlite_error(p: Path, err: sqlite3.Error, doing: str) -> MapFileError:

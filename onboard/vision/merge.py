@@ -75,7 +75,7 @@ def _link(src_b: MapStore, stored_b: StoredMap, out: Path, vision: VisionConfig 
             feats = Features(apps.pixel.astype(np.float32), apps.scale.astype(np.float32),
                              apps.orientation.astype(np.float32), desc)
             res = mapper.insert(Query(feats, apps.canonical, rec.camera), rec.source, robot=rec.robot,
-                                thumbnail=src_b.thumbnail(rec.id))
+                                thumbnail=src_b.thumbnail(rec.id), pose=rec.pose)
             if res.vertex is None:
                 raise MapFileError(f"{src_b.path}: vertex {rec.id} has no features")
             vertex_map[rec.id] = res.vertex

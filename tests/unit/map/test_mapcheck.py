@@ -147,7 +147,8 @@ def test_an_index_cache_beyond_its_size_bound_is_not_read(make_mapper: MapperFac
         assert "is beyond the bound" in caplog.text
 
 
-_COLUMNS = {"vertices": ["source", "robot", "camera", "created", "app_start", "app_count", "thumbnail"],
+_COLUMNS = {"vertices": ["source", "robot", "camera", "created", "app_start", "app_count", "thumbnail",
+                         "odom_frame", "odom_x", "odom_y", "odom_theta"],
             "features": ["descriptor"],
             "appearances": ["feature", "vertex", "px", "py", "x0", "y0", "scale", "orientation"],
             "edges": ["a", "b", "inliers"], "meta": ["value"]}

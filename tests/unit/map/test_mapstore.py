@@ -10,10 +10,11 @@ import pytest
 
 from onboard.bench.featureworld import CorridorWorld
 from onboard.config import config_from_dict
-from onboard.errors import MapFileError
+from onboard.errors import MapDamagedError, MapFileError
 from onboard.vision.index import faiss_available
+from onboard.vision.mapcheck import POSE_COLUMNS
 from onboard.vision.mapping import Mapper
-from onboard.vision.mapstore import SCHEMA_VERSION, MapStore
+from onboard.vision.mapstore import SCHEMA_VERSION, MapStore, VertexPose
 from tests.unit.map.conftest import CAM, CAM_OTHER, MapperFactory, build_corridor
 
 
@@ -129,3 +130,65 @@ def test_search_graph_is_cached_in_the_file_and_topped_up_after_a_crash(
     with MapStore.open(tmp_path / "c.map") as store, caplog.at_level("WARNING"):
         rebuilt = Mapper(store, CAM, map_cfg=cfg.map)
         assert len(rebuilt.db.index) == n and "rebuilding" in caplog.text
+
+
+def _posed(make_mapper: MapperFactory, world: CorridorWorld, name: str = "posed.map") -> Mapper:
+    """A map of three keyframes: two with odometry poses in one frame, one (a goal photo) without."""
+    m = make_mapper(name)
+    rng = np.random.default_rng(0)
+    for z, pose in ((0.0, VertexPose("r1 run A", 0.0, 0.0, 0.0)), (2.0, VertexPose("r1 run A", 2.0, 0.1, 0.05)),
+                    (4.0, None)):
+        assert m.insert(world.view(z, CAM, rng).features, f"z={z:g}", pose=pose).inserted
+    return m
+
+
+def test_a_keyframes_odometry_pose_is_kept_and_an_unknown_one_stays_unknown(
+        make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> None:
+    _posed(make_mapper, world).close()
+    with MapStore.open(tmp_path / "posed.map", readonly=True) as store:
+        poses = [v.pose for v in store.vertex_records()]
+    assert poses == [VertexPose("r1 run A", 0.0, 0.0, 0.0), VertexPose("r1 run A", 2.0, 0.1, 0.05), None]
+
+
+def test_a_map_made_before_poses_opens_and_a_writable_open_lets_new_keyframes_keep_theirs(
+        make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path) -> None:
+    path = _built(make_mapper, world, tmp_path)
+    with sqlite3.connect(path) as conn:  # the vertices table as it was before the pose columns
+        for column in POSE_COLUMNS:
+            conn.execute(f"ALTER TABLE vertices DROP COLUMN {column}")
+    with MapStore.open(path, readonly=True) as store:
+        assert not store.has_poses
+        assert [v.pose for v in store.vertex_records()] == [None] * 4
+    with Mapper(MapStore.open(path), CAM) as m:
+        assert m.store.has_poses
+        m.insert(world.view(8.0, CAM, np.random.default_rng(5)).features, "z=8",
+                 pose=VertexPose("r1 run B", 8.0, 0.0, 0.0))
+    with MapStore.open(path, readonly=True) as store:
+        assert [v.pose for v in store.vertex_records()] == [None] * 4 + [VertexPose("r1 run B", 8.0, 0.0, 0.0)]
+
+
+@pytest.mark.parametrize(("values", "needle"), [
+    (("run", float("inf"), 0.0, 0.0), "odom_x = inf, expected a finite number"),
+    (("run", 0.0, "north", 0.0), "odom_y = 'north', expected a finite number"),
+    (("run", 0.0, 0.0, None), "odom_theta = None, expected a finite number"),
+    ((None, 1.0, 2.0, 0.0), "odom_frame None must be text"),
+    (("", 1.0, 2.0, 0.0), "odom_frame '' must be text"),
+    ((b"run", 1.0, 2.0, 0.0), "odom_frame b'run' must be text"),
+])
+def test_a_pose_that_is_not_a_frame_and_three_finite_numbers_is_refused_naming_row_and_column(
+        make_mapper: MapperFactory, world: CorridorWorld, tmp_path: Path, values: tuple[object, ...],
+        needle: str) -> None:
+    _posed(make_mapper, world).close()
+    path = tmp_path / "posed.map"
+    with sqlite3.connect(path) as conn:
+        conn.execute(f"UPDATE vertices SET {' = ?, '.join(POSE_COLUMNS)} = ? WHERE id = 1", values)
+    with pytest.raises(MapDamagedError, match=f"vertices row 1: {needle}"):
+        MapStore.open(path, readonly=True)
+
+
+def test_a_keyframe_with_a_non_finite_pose_is_not_written(make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    m = make_mapper()
+    with pytest.raises(MapDamagedError, match="keyframe 0 .*: odom_theta = nan, expected a finite number"):
+        m.insert(world.view(0.0, CAM, np.random.default_rng(0)).features, "z=0",
+                 pose=VertexPose("r1 run", 0.0, 0.0, float("nan")))
+    assert m.n_vertices == 0 and m.store.counts()["vertices"] == 0

@@ -11,7 +11,7 @@ from onboard.bench.featureworld import CorridorWorld
 from onboard.config import config_from_dict
 from onboard.errors import MapFileError
 from onboard.vision.mapping import Mapper
-from onboard.vision.mapstore import MapStore
+from onboard.vision.mapstore import MapStore, VertexPose
 from onboard.vision.merge import merge_maps
 from onboard.vision.planning import plan
 from tests.unit.map.conftest import CAM, CAM_OTHER
@@ -22,7 +22,8 @@ def _map(path: Path, world: CorridorWorld, robot: str, cam_cfg: dict, zs: list[f
     rng = np.random.default_rng(seed)
     with Mapper.open(path, cfg, synchronous="OFF") as m:
         for z in zs:
-            assert m.insert(world.view(z, m.camera, rng).features, f"{robot}@{z:g}").inserted
+            assert m.insert(world.view(z, m.camera, rng).features, f"{robot}@{z:g}",
+                            pose=VertexPose(f"{robot} run", z, 0.0, 0.0)).inserted
 
 
 def test_two_robots_maps_of_one_corridor_are_joined(world: CorridorWorld, tmp_path: Path) -> None:
@@ -39,6 +40,10 @@ def test_two_robots_maps_of_one_corridor_are_joined(world: CorridorWorld, tmp_pa
     with Mapper(MapStore.open(c, readonly=True), CAM) as m:
         robots = {m.vertex(v).robot for v in range(8)}
         assert robots == {"create", "p3at"}
+        # each vertex keeps its robot's odometry pose, in that robot's own frame
+        assert [m.vertex(res.vertex_map[k]).pose for k in range(4)] == [
+            VertexPose("p3at run", z, 0.0, 0.0) for z in (5.0, 7.0, 9.0, 11.0)]
+        assert m.vertex(0).pose == VertexPose("create run", 0.0, 0.0, 0.0)
         assert m.vertex(res.vertex_map[3]).camera.tilt_rad > 0.2 and m.vertex(0).camera.tilt_rad == 0.0
         # B's landmarks seen by A became appearances of A's features, not new entries
         with MapStore.open(a, readonly=True) as sa, MapStore.open(b, readonly=True) as sb:
