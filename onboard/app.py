@@ -20,7 +20,7 @@ from __future__ import annotations
 import contextlib
 import functools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -38,7 +38,7 @@ from onboard.navigation import NavigationMode, NavigationOutcome, Phase
 from onboard.perception import Perception
 from onboard.perception_worker import ChargedPerception, CostMeter, PerceptionWorker, R, ThreadedPerception
 from onboard.robot import Robot, drive, odometry_record
-from onboard.runlog import RunHeader, RunLogWriter, TickRecord
+from onboard.runlog import KeyframePose, MapRecord, PlanRecord, RunHeader, RunLogWriter, TickRecord
 from onboard.service import Notifier, StopOnSignals
 from onboard.telemetry import Telemetry
 from onboard.teleop.source import TeleopSource
@@ -213,20 +213,36 @@ class _Mode(Protocol):
     def step(self, tick: Tick) -> TickRecord: ...
 
 
+def keyframe_poses(mapper: Mapper, vertices: Iterable[int] | None = None) -> dict[int, KeyframePose]:
+    """The odometry poses of the map's (or these) keyframes that have one, for the run log."""
+    records = mapper.vertices if vertices is None else [mapper.vertex(v) for v in vertices]
+    return {v.id: (v.pose.frame, v.pose.x, v.pose.y, v.pose.theta) for v in records if v.pose is not None}
+
+
 def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettings,
-         shutdown: Sequence[tuple[str, Callable[[], None]]] = ()) -> LoopReport:
+         shutdown: Sequence[tuple[str, Callable[[], None]]] = (), mapper: Mapper | None = None) -> LoopReport:
+    """Run ``mode`` on the loop; with ``mapper`` (navigation) the run log also gets the map's
+    keyframe poses and each plan (the lines ``onboard plot`` draws the map and the plan from)."""
     writer = None
     if settings.runlog_path is not None:
         settings.runlog_path.parent.mkdir(parents=True, exist_ok=True)
         writer = RunLogWriter(settings.runlog_path, RunHeader.create(cfg, mode=name, simulated=settings.simulated))
+        if mapper is not None:
+            writer.write_map(MapRecord(str(mapper.store.path), mapper.n_vertices, keyframe_poses(mapper)))
     loop = Loop.from_config(cfg.control, clock=settings.clock, emergency_stop=robot.emergency_stop,
                             max_seconds=settings.max_seconds, runlog=writer, notifier=settings.notifier,
                             status=mode.status, on_status=settings.on_status)
     for label, fn in shutdown:
         loop.add_shutdown(fn, label)
 
+    planned: tuple[int, ...] = ()
+
     def step(tick: Tick) -> TickRecord:
+        nonlocal planned
         record = mode.step(tick)
+        if writer is not None and mapper is not None and mode.path and mode.path != planned:
+            planned = mode.path
+            writer.write_plan(PlanRecord(tick.t, planned, keyframe_poses(mapper, planned)))
         if mode.finished is not None:
             loop.stop(mode.finished)
         if settings.telemetry is not None:
@@ -258,7 +274,7 @@ def run_navigation(robot: Robot, mapper: Mapper, goal: Query, settings: LoopSett
     """Navigate to the goal view; the outcome says success or the stated failure."""
     mode = NavigationMode(robot, mapper, goal, goal_label=goal_label, max_replans=max_replans,
                           worker=settings.perception_worker(robot))
-    report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)])
+    report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)], mapper)
     if mode.phase not in (Phase.DONE, Phase.FAILED):
         mode.outcome.reason = f"timeout: {report.reason}"
     return RunResult(report, mapper.n_vertices, mapper.n_features, mode.outcome, settings.runlog_path)

@@ -4,8 +4,12 @@ Line 1 is the header (``"type": "header"``: onboard version, start time, mode, r
 config, clock kind, loop rate). Then one ``"type": "tick"`` record per loop tick: tick number,
 clock time, the controller quantities of the paper (stage, e_au, e_du, Err_pix, phi, the command
 U = [u1, u2, u3], section III-B), the current vertex and match count, odometry x y theta, the
-per-stage wall times and whether the tick overran its period. The last line, if the run ended
+per-stage wall times and whether the tick overran its period. A navigation run adds, after the
+header, one ``"type": "map"`` line (the map file and where the mapping robot's odometry put its
+keyframes: :class:`MapRecord`), and before the tick that made it, a ``"type": "plan"`` line for
+each plan (the vertex path to the goal: :class:`PlanRecord`). The last line, if the run ended
 normally or with a reported failure, is ``"type": "end"`` (reason, ok, error, counts, timing).
+Readers skip line types they do not know.
 
 Every line is flushed when written, so a crash loses at most the line being written; the reader
 drops an incomplete last line and reports it (``RunLog.truncated``). Fields that do not apply to a
@@ -136,6 +140,36 @@ class RunEnd:
     obs_age_p95_s: float | None = None
 
 
+#: a keyframe's pose in a run log: (odometry frame, x m, y m, theta rad), as the map stores it
+KeyframePose = tuple[str, float, float, float]
+#: poses a map line carries at most (the plan lines carry their own path's)
+MAP_POSES_MAX = 20_000
+
+
+@dataclass(frozen=True)
+class MapRecord:
+    """The map a run navigates in: its file, vertex count, and each posed keyframe's odometry pose
+    (vertex -> pose; at most :data:`MAP_POSES_MAX`, the lowest vertex ids)."""
+
+    map: str
+    vertices: int
+    poses: dict[int, KeyframePose] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """A plan made at time ``t``: the vertex path (paper IV-C's Dijkstra) from where the robot
+    localized to the goal vertex (its last), and the path vertices' poses where known."""
+
+    t: float
+    path: tuple[int, ...]
+    poses: dict[int, KeyframePose] = field(default_factory=dict)
+
+    @property
+    def goal(self) -> int:
+        return self.path[-1]
+
+
 @dataclass(frozen=True)
 class RunLog:
     """A run log read back."""
@@ -145,6 +179,8 @@ class RunLog:
     ticks: list[TickEntry]
     end: RunEnd | None
     truncated: bool
+    map: MapRecord | None = None
+    plans: list[PlanRecord] = field(default_factory=list)
 
 
 def default_runlog_path(mode: str, env: Mapping[str, str] = os.environ, now: datetime | None = None) -> Path:
@@ -172,6 +208,15 @@ class RunLogWriter:
         doc.update({k: v for k, v in _plain(entry.record).items() if v is not None})
         doc.update(timings_ms=entry.timings_ms, tick_ms=entry.tick_ms, overrun=entry.overrun)
         self._write(doc)
+
+    def write_map(self, record: MapRecord) -> None:
+        """Append the map line (once, after the header)."""
+        poses = dict(sorted(record.poses.items())[:MAP_POSES_MAX])
+        self._write({"type": "map", "map": record.map, "vertices": record.vertices, "poses": poses})
+
+    def write_plan(self, record: PlanRecord) -> None:
+        """Append a plan line (before the line of the tick that made the plan)."""
+        self._write({"type": "plan", **_plain(record)})
 
     def write_end(self, end: RunEnd) -> None:
         """Append the end line."""
@@ -245,13 +290,20 @@ def read_runlog(path: str | Path) -> RunLog:
     header = _parse_header(p, *docs[0])
     ticks: list[TickEntry] = []
     end: RunEnd | None = None
+    map_record: MapRecord | None = None
+    plans: list[PlanRecord] = []
     for i, doc in docs[1:]:
         kind = doc.get("type")
         if kind == "tick":
             ticks.append(_parse_tick(p, i, doc))
         elif kind == "end":
             end = _parse_end(p, i, doc)
-    return RunLog(path=p, header=header, ticks=ticks, end=end, truncated=truncated)
+        elif kind == "map":
+            map_record = MapRecord(str(doc.get("map", "")), int(_num(p, i, doc, "vertices")),
+                                   _parse_poses(p, i, doc.get("poses", {})))
+        elif kind == "plan":
+            plans.append(_parse_plan(p, i, doc))
+    return RunLog(path=p, header=header, ticks=ticks, end=end, truncated=truncated, map=map_record, plans=plans)
 
 
 # helpers -------------------------------------------------------------------------------------------
@@ -338,6 +390,29 @@ def _parse_tick(p: Path, i: int, doc: dict[str, Any]) -> TickEntry:
         timings_ms={str(k): _num(p, i, timings, str(k)) for k in timings},
         tick_ms=_num(p, i, doc, "tick_ms"), overrun=bool(doc.get("overrun", False)),
     )
+
+
+def _parse_poses(p: Path, i: int, raw: Any) -> dict[int, KeyframePose]:
+    """``{"vertex": [frame, x, y, theta]}`` -> {vertex: pose}, every entry checked."""
+    if not isinstance(raw, dict):
+        raise _bad(p, i, "poses", raw, "an object")
+    poses: dict[int, KeyframePose] = {}
+    for key, pose in raw.items():
+        if not (isinstance(key, str) and key.isdigit()):
+            raise _bad(p, i, "poses", key, "vertex ids as keys")
+        ok = isinstance(pose, list) and len(pose) == 4 and isinstance(pose[0], str) and all(
+            isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) for v in pose[1:])
+        if not ok:
+            raise _bad(p, i, f"poses.{key}", pose, "[odometry frame, x, y, theta]")
+        poses[int(key)] = (pose[0], float(pose[1]), float(pose[2]), float(pose[3]))
+    return poses
+
+
+def _parse_plan(p: Path, i: int, doc: dict[str, Any]) -> PlanRecord:
+    path = doc.get("path")
+    if not (isinstance(path, list) and path and all(isinstance(v, int) and not isinstance(v, bool) for v in path)):
+        raise _bad(p, i, "path", path, "a list of vertex ids")
+    return PlanRecord(_num(p, i, doc, "t"), tuple(path), _parse_poses(p, i, doc.get("poses", {})))
 
 
 def _parse_end(p: Path, i: int, doc: dict[str, Any]) -> RunEnd:

@@ -1,7 +1,8 @@
 """``onboard plot RUNLOG -o OUT.png``: a run log as pictures.
 
 The odometry trajectory (a map run's keyframes on it; a navigation run's localizations, waypoints
-reached and goal), and the time panels that have data for the run (:data:`PANELS`): the
+reached and goal, and the map's keyframes, the planned waypoints and the goal vertex placed by
+:mod:`onboard.cli.plot_map`), and the time panels that have data for the run (:data:`PANELS`): the
 navigation's stage, the error profiles e_au, e_au - e_du and Err_pix like the paper's Fig. 6 (each
 change of stage dotted), the pan angle, a map run's vertex and keyframes, the match count, the
 commands U = [u1, u2, u3], the loop timing (per-stage wall times per tick against the period,
@@ -23,6 +24,7 @@ from typing import Any
 
 from onboard.cli.args import picture_path
 from onboard.cli.output import emit_json
+from onboard.cli.plot_map import draw_map_and_plan
 from onboard.errors import InputFileError, UserInputError
 from onboard.extras import install_command
 from onboard.runlog import RunLog, TickEntry, read_runlog
@@ -251,11 +253,12 @@ def _trajectory_panel(ax: Any, log: RunLog, t: list[float]) -> None:
         e = goal[-1][1]
         ax.plot(e.record.x, e.record.y, "*", color="gold", mec="k", ms=16, label=f"goal view reached (vertex "
                 f"{e.record.vertex})")
+    note = draw_map_and_plan(ax, log)
     ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("x [m] (odometry)")
     ax.set_ylabel("y [m] (odometry)")
-    ax.set_title("trajectory", fontsize=10)
-    ax.legend(fontsize=8, loc="best")
+    ax.set_title("trajectory" if note is None else f"trajectory\n{note}", fontsize=10, wrap=True)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=2)  # below: the map stays visible
 
 
 def draw(log: RunLog) -> Any:

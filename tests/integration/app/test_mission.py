@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from onboard.cli.plot_map import fit_frames
 from onboard.navigation import NavigationMode
 from onboard.runlog import TickRecord, read_runlog
 from onboard.sim.mission import run_mission
@@ -28,6 +29,12 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
     stages = {t.record.stage for t in log.ticks}
     assert {"1", "2", "3", "4"} <= stages  # the four stages ran (stage 4 at the goal)
     assert log.end is not None and log.end.reason == "reached the goal view"
+    # the map's keyframes with the Create's odometry, one frame, and the plan: what plot draws (issue 14)
+    assert log.map is not None and log.map.vertices >= result.vertices
+    assert len(log.map.poses) == result.vertices and len({p[0] for p in log.map.poses.values()}) == 1
+    assert log.plans and log.plans[-1].path == tuple(nav.path)
+    fit = fit_frames(log)  # the Create's odometry fitted to the P3-AT's where it reached waypoints
+    assert fit is not None and fit.pairs >= 2 and fit.rms_m < 0.3
 
 
 def test_a_bump_backs_the_robot_away_and_it_replans_to_the_goal(tmp_path: Path) -> None:
