@@ -18,9 +18,11 @@ every exit path: the loop's emergency stop, its shutdown callbacks and :meth:`Ro
 from __future__ import annotations
 
 import contextlib
+import functools
 import logging
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, Protocol
 
@@ -30,13 +32,13 @@ from numpy.typing import NDArray
 from onboard.clock import Clock
 from onboard.config import Config
 from onboard.drivers import open_base, open_camera, open_pan
-from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit
+from onboard.drivers.base import Camera, Frame, MobileBase, PanUnit, Pose2D
 from onboard.loop import Loop, LoopReport, Tick
 from onboard.navigation import NavigationMode, NavigationOutcome, Phase
 from onboard.perception import FeatureMarks, Perception
 from onboard.perception_worker import ChargedPerception, CostMeter, PerceptionWorker, R, ThreadedPerception
 from onboard.robot import Robot, drive, odometry_record
-from onboard.runlog import RunHeader, RunLogWriter, TickRecord
+from onboard.runlog import KeyframePose, MapRecord, PlanRecord, RunHeader, RunLogWriter, TickRecord
 from onboard.service import Notifier, StopOnSignals
 from onboard.telemetry import Telemetry
 from onboard.teleop.source import TeleopSource
@@ -44,6 +46,7 @@ from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor
 from onboard.vision.localize import LocalizeResult, Query
 from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import VertexPose
 
 log = logging.getLogger(__name__)
 
@@ -92,6 +95,8 @@ class MappingMode:
         self.vertex: int | None = None
         self.keyframes = 0
         self.hazard: str | None = None
+        #: the odometry frame of this run's keyframe poses: the robot, and when its run started
+        self.odometry_frame = f"{robot.cfg.robot.name} {datetime.now(UTC).isoformat(timespec='milliseconds')}"
 
     def status(self) -> str:
         return (f"vertex {self.vertex if self.vertex is not None else '-'}, {self.mapper.n_vertices} vertices, "
@@ -106,16 +111,20 @@ class MappingMode:
         return (f"mapping: vertex {vertex} can be a goal once this map is done: onboard run --mode navigate "
                 f"--map {self.mapper.store.path} --goal-vertex {vertex}")
 
-    def map_frame(self, frame: Frame) -> LocalizeResult:
-        """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`)."""
+    def map_frame(self, frame: Frame, pose: Pose2D | None = None) -> LocalizeResult:
+        """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`);
+        a keyframe keeps ``pose``, the odometry when the frame was grabbed."""
+        where = None if pose is None else VertexPose(self.odometry_frame, pose.x, pose.y, pose.theta)
         view = self.perception.see(frame)
-        res = self.mapper.process(view.query, f"frame {frame.seq}", image=frame.image)
+        res = self.mapper.process(view.query, f"frame {frame.seq}", image=frame.image, pose=where)
         self.perception.mark(FeatureMarks.of_localization(view, res))
         return res
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
-        obs = self.perception.exchange(tick, self.perception.grab(tick), self.map_frame)
+        frame = self.perception.grab(tick)
+        job = functools.partial(self.map_frame, pose=robot.base.odometry())  # where the robot is as it sees
+        obs = self.perception.exchange(tick, frame, job)
         res = obs.result if obs is not None else None
         if res is not None:
             if res.vertex is not None:
@@ -206,20 +215,36 @@ class _Mode(Protocol):
     def step(self, tick: Tick) -> TickRecord: ...
 
 
+def keyframe_poses(mapper: Mapper, vertices: Iterable[int] | None = None) -> dict[int, KeyframePose]:
+    """The odometry poses of the map's (or these) keyframes that have one, for the run log."""
+    records = mapper.vertices if vertices is None else [mapper.vertex(v) for v in vertices]
+    return {v.id: (v.pose.frame, v.pose.x, v.pose.y, v.pose.theta) for v in records if v.pose is not None}
+
+
 def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettings,
-         shutdown: Sequence[tuple[str, Callable[[], None]]] = ()) -> LoopReport:
+         shutdown: Sequence[tuple[str, Callable[[], None]]] = (), mapper: Mapper | None = None) -> LoopReport:
+    """Run ``mode`` on the loop; with ``mapper`` (navigation) the run log also gets the map's
+    keyframe poses and each plan (the lines ``onboard plot`` draws the map and the plan from)."""
     writer = None
     if settings.runlog_path is not None:
         settings.runlog_path.parent.mkdir(parents=True, exist_ok=True)
         writer = RunLogWriter(settings.runlog_path, RunHeader.create(cfg, mode=name, simulated=settings.simulated))
+        if mapper is not None:
+            writer.write_map(MapRecord(str(mapper.store.path), mapper.n_vertices, keyframe_poses(mapper)))
     loop = Loop.from_config(cfg.control, clock=settings.clock, emergency_stop=robot.emergency_stop,
                             max_seconds=settings.max_seconds, runlog=writer, notifier=settings.notifier,
                             status=mode.status, on_status=settings.on_status)
     for label, fn in shutdown:
         loop.add_shutdown(fn, label)
 
+    planned: tuple[int, ...] = ()
+
     def step(tick: Tick) -> TickRecord:
+        nonlocal planned
         record = mode.step(tick)
+        if writer is not None and mapper is not None and mode.path and mode.path != planned:
+            planned = mode.path
+            writer.write_plan(PlanRecord(tick.t, planned, keyframe_poses(mapper, planned)))
         if mode.finished is not None:
             loop.stop(mode.finished)
         if settings.telemetry is not None:
@@ -251,7 +276,7 @@ def run_navigation(robot: Robot, mapper: Mapper, goal: Query, settings: LoopSett
     the goal photo, the thumbnail of the goal's vertex when the map does not have it yet."""
     mode = NavigationMode(robot, mapper, goal, goal_label=goal_label, max_replans=max_replans,
                           worker=settings.perception_worker(robot), goal_image=goal_image)
-    report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)])
+    report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)], mapper)
     if mode.phase not in (Phase.DONE, Phase.FAILED):
         mode.outcome.reason = f"timeout: {report.reason}"
     return RunResult(report, mapper.n_vertices, mapper.n_features, mode.outcome, settings.runlog_path)
