@@ -84,8 +84,11 @@ class MappingMode:
     """
 
     def __init__(self, robot: Robot, mapper: Mapper, teleop: TeleopSource,
-                 worker: PerceptionWorker[LocalizeResult] | None = None) -> None:
+                 worker: PerceptionWorker[LocalizeResult] | None = None,
+                 after_job: Callable[[LocalizeResult], None] | None = None) -> None:
         self.robot, self.mapper, self.teleop = robot, mapper, teleop
+        #: runs at the end of each perception job, on the map's writer (the team: onboard.team.ingest)
+        self.after_job = after_job
         #: set when the run should end (the loop is asked to stop after this tick)
         self.finished: str | None = None
         self.perception: Perception[LocalizeResult] = Perception(robot, worker)
@@ -108,7 +111,10 @@ class MappingMode:
 
     def map_frame(self, frame: Frame) -> LocalizeResult:
         """The perception job: SIFT, then localize-or-insert (:meth:`~onboard.vision.mapping.Mapper.process`)."""
-        return self.mapper.process(self.perception.see(frame).query, f"frame {frame.seq}", image=frame.image)
+        res = self.mapper.process(self.perception.see(frame).query, f"frame {frame.seq}", image=frame.image)
+        if self.after_job is not None:
+            self.after_job(res)
+        return res
 
     def step(self, tick: Tick) -> TickRecord:
         robot = self.robot
@@ -235,9 +241,12 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
         return loop.run(step)
 
 
-def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: LoopSettings) -> RunResult:
-    """Teleoperated mapping until the teleop source ends, max_seconds, or a stop request."""
-    mode = MappingMode(robot, mapper, teleop, settings.perception_worker(robot))
+def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: LoopSettings,
+                after_job: Callable[[LocalizeResult], None] | None = None) -> RunResult:
+    """Teleoperated mapping until the teleop source ends, max_seconds, or a stop request.
+
+    ``after_job``: called after each localize-or-insert on the map's writer (the team's ingest)."""
+    mode = MappingMode(robot, mapper, teleop, settings.perception_worker(robot), after_job)
     report = _run(robot.cfg, robot, mode, "map", settings,
                   [("teleop", teleop.close), ("perception", mode.perception.close)])
     return RunResult(report, mapper.n_vertices, mapper.n_features, runlog=settings.runlog_path)

@@ -13,6 +13,7 @@ from __future__ import annotations
 import contextlib
 import dataclasses
 import math
+import re
 import types
 import typing
 from dataclasses import dataclass, field
@@ -243,6 +244,55 @@ class WebConfig:
     token: str = spec("", doc="needed to drive from a non-loopback address ('' = a random one printed at start)")
 
 
+TeamMode = Literal["peer", "client"]
+
+
+@dataclass(frozen=True)
+class TeamConfig:
+    """A team building one map at once over Eclipse Zenoh (issue 15): off unless ``enabled``.
+
+    Endpoints are Zenoh locators (``tcp/HOST:PORT``), several separated by commas. With the team
+    on and nothing else said, the robot listens on loopback only and scouts nobody.
+    """
+
+    enabled: bool = spec(False, doc="share keyframes with the team (needs the team extra)")
+    name: str = spec("team", doc="team name: the key space onboard/<name>/... (letters, digits, - and _)")
+    robot: str = spec("", doc="this robot's id in the team ('' = robot.name); unique in the team")
+    mode: TeamMode = spec("peer", doc="Zenoh mode: peer (peer-to-peer) or client (through a zenohd router)")
+    listen: str = spec("tcp/127.0.0.1:7447", doc="Zenoh endpoints to listen on, comma-separated ('' = none)")
+    connect: str = spec("", doc="Zenoh endpoints of peers or routers to connect to, comma-separated")
+    multicast_scouting: bool = spec(False, doc="find peers by UDP multicast on the LAN (off: only connect)")
+    zenoh_config: str = spec("", doc="a Zenoh JSON5 config file read first (TLS, access control); "
+                                     "the keys above override it")
+    ingest_per_job: int = spec(2, lo=1, hi=1000, doc="received keyframes inserted into the map per perception job")
+    queue: int = spec(64, lo=1, hi=100000, doc="received keyframes waiting; beyond it they are dropped "
+                                               "(counted) and come again with the next catch-up")
+    catchup_s: float = spec(2.0, lo=0.05, hi=3600.0, doc="ask the team's queryables for missed keyframes this often")
+    max_message_kb: int = spec(512, lo=16, hi=65536, doc="a received keyframe larger than this is dropped (counted)")
+
+    def endpoints(self, which: Literal["listen", "connect"]) -> list[str]:
+        """The listen or connect endpoints as a list."""
+        return [e.strip() for e in getattr(self, which).split(",") if e.strip()]
+
+    def check(self, prefix: str, name: str) -> None:
+        """Names usable in Zenoh keys, endpoints that are Zenoh locators, a readable Zenoh config."""
+        for key in ("name", "robot"):
+            value = getattr(self, key)
+            if (value or key == "name") and not re.fullmatch(r"[A-Za-z0-9_-]{1,64}", value):
+                raise ConfigError(f"{name}: {prefix}{key}: {value!r} must be 1-64 letters, digits, '-' or '_' "
+                                  f"(it is a part of the Zenoh key onboard/<team>/<robot>/...)")
+        for which in ("listen", "connect"):
+            for e in self.endpoints(which):  # type: ignore[arg-type]
+                if not re.fullmatch(r"(tcp|udp|tls|quic|ws|unixsock-stream)/\S+", e):
+                    raise ConfigError(f"{name}: {prefix}{which}: {e!r} is not a Zenoh endpoint "
+                                      f"(e.g. tcp/127.0.0.1:7447 or tls/robot2.local:7447)")
+        if self.mode == "client" and not self.endpoints("connect") and not self.multicast_scouting:
+            raise ConfigError(f"{name}: {prefix}connect: a client needs a router to connect to "
+                              f"(e.g. tcp/192.168.1.10:7447), or multicast_scouting: true")
+        if self.zenoh_config and not Path(self.zenoh_config).is_file():
+            raise ConfigError(f"{name}: {prefix}zenoh_config: {self.zenoh_config!r}: no such file")
+
+
 @dataclass(frozen=True)
 class Config:
     """A whole robot configuration."""
@@ -255,6 +305,7 @@ class Config:
     map: MapConfig = section(MapConfig)
     sim: SimConfig = section(SimConfig)
     web: WebConfig = section(WebConfig)
+    team: TeamConfig = section(TeamConfig)
     source: str = field(default="<defaults>", compare=False, metadata={"internal": True})
 
 
@@ -374,7 +425,11 @@ def _build(cls: type[T], data: Any, prefix: str, name: str) -> T:
     for key, value in data.items():
         f = fields[key]
         kwargs[key] = _coerce(hints[key], value, f, f"{prefix}{key}", name)
-    return cls(**kwargs)
+    built = cls(**kwargs)
+    check = getattr(built, "check", None)
+    if check is not None:  # a section's checks across its keys
+        check(prefix, name)
+    return built
 
 
 def _coerce(tp: Any, value: Any, f: dataclasses.Field[Any], key: str, name: str) -> Any:

@@ -72,3 +72,15 @@ class SafetyStop(DriverError):
     def __init__(self, message: str, cause: str = "") -> None:
         super().__init__(message)
         self.cause = cause
+
+
+class TeamError(OnboardError):
+    """Team mapping (onboard.team) cannot do what was asked."""
+
+
+class TeamMessageError(TeamError, ValueError):
+    """A message from the team is malformed or beyond a bound (it is counted and dropped)."""
+
+
+class TeamUnavailable(TeamError, UserInputError):
+    """The team is configured but Zenoh (the team extra) is missing or cannot open its session."""

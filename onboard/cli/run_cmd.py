@@ -15,6 +15,7 @@ from onboard.config import Config, load_config
 from onboard.errors import InputFileError, UserInputError
 from onboard.runlog import default_runlog_path
 from onboard.service import Notifier, StopOnSignals
+from onboard.team.ingest import join_team
 from onboard.teleop.source import TeleopSource
 from onboard.vision.camera import CameraModel
 from onboard.vision.features import read_image
@@ -176,7 +177,8 @@ def _run_robot(args: argparse.Namespace) -> int:
         mapper = Mapper.open(map_path, dataclasses.replace(cfg, robot=robot.cfg.robot))
         try:
             if teleop is not None:
-                result = run_mapping(robot, mapper, teleop, settings)
+                with join_team(cfg, mapper) as team:
+                    result = run_mapping(robot, mapper, teleop, settings, team.after_job if team else None)
             elif args.goal_vertex is not None:
                 result = run_navigation(robot, mapper, mapper.view_of(args.goal_vertex), settings,
                                         goal_label=f"vertex {args.goal_vertex}")

@@ -46,6 +46,7 @@ from onboard.sim.result import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M, MissionR
 from onboard.sim.rig import RouteTeleop, SimRig
 from onboard.sim.robots import ROBOTS, robot_config
 from onboard.sim.world import World, make_world
+from onboard.team.ingest import TeamIngest, join_team
 from onboard.vision.camera import CameraModel
 from onboard.vision.mapping import Mapper
 
@@ -72,12 +73,15 @@ def _route_start(route: list[tuple[float, float]]) -> Pose2D:
 
 def build_map(world: World, cfg: Config, map_path: Path, route: list[tuple[float, float]], *, seed: int,
               runlog: Path | None = None, bump_at_s: Sequence[float] = (), cpu_scale: float = 0.0,
-              progress: Callable[[str], None] | None = None) -> tuple[SimRig, dict[int, CameraPose], float]:
+              progress: Callable[[str], None] | None = None,
+              settle: Callable[[TeamIngest], None] | None = None) -> tuple[SimRig, dict[int, CameraPose], float]:
     """Drive the mapper along ``route`` through the real mapping loop.
 
-    Returns the rig (closed), the true camera pose of every keyframe vertex, and the simulated
-    seconds it took. ``bump_at_s``: times (s) at which the bumper is pressed (as in
-    :func:`navigate_mission`). ``cpu_scale``: perception's compute charged (see LoopSettings).
+    Returns the rig (closed), the true camera pose of every keyframe vertex it inserted itself,
+    and the simulated seconds it took. ``bump_at_s``: times (s) at which the bumper is pressed
+    (as in :func:`navigate_mission`). ``cpu_scale``: perception's compute charged (see
+    LoopSettings). With ``cfg.team`` on the robot maps in its team (:mod:`onboard.team`), and
+    ``settle`` runs on the team's ingest after the loop, before the map closes.
     """
     cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, loop_hz=MAPPING_HZ))
     clock = SimClock()
@@ -91,9 +95,15 @@ def build_map(world: World, cfg: Config, map_path: Path, route: list[tuple[float
             teleop = RouteTeleop(rig, route[1:], MAPPING_SPEED, cfg.robot.max_turn_rate_rad_s)
             settings = LoopSettings(clock, simulated=True, max_seconds=MAPPING_MAX_S, runlog_path=runlog,
                                     on_status=loop_status(progress), cpu_scale=cpu_scale)
-            run_mapping(rig.robot, mapper, teleop, settings)
+            with join_team(rig.cfg, mapper) as team:
+                run_mapping(rig.robot, mapper, teleop, settings, team.after_job if team else None)
+                if team is not None and settle is not None:
+                    settle(team)
             frame_poses = rig.camera.poses
+            received = set(mapper.store.origins().values())  # a team mate's frames are not ours
             for v in range(mapper.n_vertices):
+                if v in received:
+                    continue
                 match = re.fullmatch(r"frame (\d+)", mapper.vertex(v).source)
                 if match and int(match.group(1)) in frame_poses:
                     poses[v] = frame_poses[int(match.group(1))]

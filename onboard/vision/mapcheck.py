@@ -330,6 +330,19 @@ def _check_edges(conn: sqlite3.Connection, where: str, n_vertices: int) -> None:
         raise MapDamagedError(f"{where}: edges row ({a!r}, {b!r}): {what}")
 
 
+def _check_origins(conn: sqlite3.Connection, where: str, n_vertices: int) -> None:
+    """The team's origins table (issue 15; absent in maps from before it): text robot ids within
+    the text limit, integer remote ids, local vertices that exist."""
+    if _first(conn, "SELECT name FROM sqlite_master WHERE type = 'table' AND name = 'origins'") is None:
+        return
+    row = _first(conn, "SELECT robot, remote, vertex FROM origins WHERE NOT (typeof(robot) = 'text' "
+                 "AND length(robot) <= ? AND typeof(remote) = 'integer' AND remote >= 0 AND typeof(vertex) = 'integer' "
+                 "AND vertex >= 0 AND vertex < ?) LIMIT 1", (LIMITS.text_chars, n_vertices))
+    if row is not None:
+        raise MapDamagedError(f"{where}: origins row ({str(row[0])[:40]!r}, {row[1]!r}): expected a robot id, a "
+                              f"remote vertex id >= 0 and a local vertex 0..{n_vertices - 1}, got vertex {row[2]!r}")
+
+
 def validate_open(conn: sqlite3.Connection, where: str) -> dict[str, Any]:
     """Check a map's tables and records (see the module doc); returns the parsed meta."""
     _check_columns(conn, where)
@@ -345,4 +358,5 @@ def validate_open(conn: sqlite3.Connection, where: str) -> dict[str, Any]:
     counts["appearances"] = _check_appearances(conn, where, counts)
     _check_vertices(conn, where, counts["appearances"])
     _check_edges(conn, where, counts["vertices"])
+    _check_origins(conn, where, counts["vertices"])
     return meta

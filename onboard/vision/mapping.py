@@ -236,17 +236,18 @@ class Mapper:
 
     def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
                robot: str | None = None, thumbnail: bytes | None = None, *,
-               image: NDArray[np.uint8] | None = None) -> LocalizeResult:
-        """Insert a frame as a vertex regardless of the keyframe policy (map merge, goals).
+               image: NDArray[np.uint8] | None = None, origin: tuple[str, int] | None = None) -> LocalizeResult:
+        """Insert a frame as a vertex regardless of the keyframe policy (map merge, goals, team).
 
         The vertex's thumbnail: ``thumbnail`` as given (merge copies it), else made from ``image``
-        or from ``frame`` when that is an image.
+        or from ``frame`` when that is an image. ``origin``: a team mate's keyframe's (robot id,
+        vertex id there), stored in the same transaction.
         """
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
         if res.status == "no_features":
             return res
-        return self._insert(q, source, ev, _picture(frame, image), res.status, robot, thumbnail)
+        return self._insert(q, source, ev, _picture(frame, image), res.status, robot, thumbnail, origin)
 
     def add_edges(self, edges: list[tuple[int, int, int]]) -> None:
         """Join existing vertices (a, b, inliers) in one transaction (map merge)."""
@@ -259,7 +260,8 @@ class Mapper:
             self._add_edge(a, b, w)
 
     def _insert(self, q: Query, source: str, ev: Evidence | None, picture: NDArray[np.uint8] | None, status: str,
-                robot: str | None = None, thumbnail: bytes | None = None) -> LocalizeResult:
+                robot: str | None = None, thumbnail: bytes | None = None,
+                origin: tuple[str, int] | None = None) -> LocalizeResult:
         if self.store.readonly:
             raise MapFileError(f"{self.store.path}: opened read-only, cannot insert a vertex")
         vid = len(self.vertices)
@@ -282,7 +284,7 @@ class Mapper:
                            f.scale[rows].astype(np.float64), f.orientation[rows].astype(np.float64))
         rec = VertexRecord(vid, source, robot or self.robot, q.camera, time.time(), self.db.n_appearances, n)
         self.store.write_vertex(rec, f.descriptors[new_q], first_new, apps,
-                                [(vid, v, w) for v, w in edges], thumbnail or make_thumbnail(picture))
+                                [(vid, v, w) for v, w in edges], thumbnail or make_thumbnail(picture), origin)
         # committed: now the in-memory map follows
         self._add_vertex_record(rec)
         self.db.add_appearances(vid, matched_f, q.canonical[matched_q])

@@ -79,6 +79,11 @@ CREATE TABLE edges (
 #: an accelerator, not map data: the serialized search graph of the first ``features`` features
 INDEX_CACHE = """CREATE TABLE IF NOT EXISTS index_cache (
   id INTEGER PRIMARY KEY CHECK (id = 0), params TEXT NOT NULL, features INTEGER NOT NULL, data BLOB NOT NULL)"""
+#: team mapping (issue 15): a vertex received from a team mate, keyed by its origin (that robot's
+#: team id, its vertex id there); an optional table (older maps get it on a writable open)
+ORIGINS = """CREATE TABLE IF NOT EXISTS origins (
+  robot TEXT NOT NULL, remote INTEGER NOT NULL, vertex INTEGER NOT NULL UNIQUE REFERENCES vertices(id),
+  PRIMARY KEY (robot, remote)) WITHOUT ROWID"""
 TABLES = ("meta", "vertices", "features", "appearances", "edges")
 #: integrity problems SQLite is asked for (and a message quotes) on a corrupt file
 INTEGRITY_PROBLEMS = 3
@@ -162,7 +167,7 @@ class MapStore:
             conn.execute(f"PRAGMA application_id = {APPLICATION_ID}")
             conn.execute(f"PRAGMA user_version = {SCHEMA_VERSION}")
             with _transaction(conn):
-                for stmt in [*SCHEMA.split(";"), INDEX_CACHE]:
+                for stmt in [*SCHEMA.split(";"), INDEX_CACHE, ORIGINS]:
                     if stmt.strip():
                         conn.execute(stmt)
                 meta = {"schema_version": SCHEMA_VERSION, "created": time.time(), "robot": robot,
@@ -337,6 +342,14 @@ class MapStore:
         edges = [(int(a), int(b), int(w)) for a, b, w in self._query("SELECT a, b, inliers FROM edges")]
         return vertices, edges
 
+    def origins(self) -> dict[tuple[str, int], int]:
+        """(robot, remote id) -> local vertex of every keyframe received from a team mate."""
+        try:
+            rows = self.conn.execute("SELECT robot, remote, vertex FROM origins").fetchall()
+        except sqlite3.OperationalError:  # a map from before team mapping, opened read-only
+            return {}
+        return {(str(r), int(i)): int(v) for r, i, v in rows}
+
     def thumbnail(self, vertex: int) -> bytes | None:
         """The vertex's thumbnail, or None (none stored, or one that must not be decoded: warned)."""
         rows = self._query("SELECT thumbnail FROM vertices WHERE id = ?", (vertex,))
@@ -359,8 +372,9 @@ class MapStore:
 
     def write_vertex(self, vertex: VertexRecord, new_descriptors: NDArray[np.uint8], first_new_feature: int,
                      appearances: Appearances, edges: Sequence[tuple[int, int, int]],
-                     thumbnail: bytes | None = None) -> None:
-        """One keyframe = one transaction: the vertex, its new features, appearances and edges."""
+                     thumbnail: bytes | None = None, origin: tuple[str, int] | None = None) -> None:
+        """One keyframe = one transaction: the vertex, its new features, appearances and edges
+        (and, for a team mate's keyframe, its ``origin``: that robot's id and vertex id)."""
         if self.readonly:
             raise MapFileError(f"{self.path}: opened read-only")
         check_keyframe(f"keyframe {vertex.id} for {self.path}", new_descriptors, appearances.pixel,
@@ -384,6 +398,8 @@ class MapStore:
                 conn.executemany("INSERT INTO appearances VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)", app_rows)
                 conn.executemany("INSERT OR REPLACE INTO edges VALUES (?, ?, ?)",
                                  [(min(a, b), max(a, b), w) for a, b, w in edges])
+                if origin is not None:
+                    conn.execute("INSERT INTO origins VALUES (?, ?, ?)", (origin[0], origin[1], vertex.id))
         except sqlite3.Error as err:
             raise _sqlite_error(self.path, err, f"cannot write keyframe {vertex.id}") from err
 
@@ -439,6 +455,7 @@ def _probe_write(conn: sqlite3.Connection) -> None:
     """Prove the map can be written (an update rolled back), so a read-only file or place fails at
     open, before the robot drives, not at the first new vertex; also adds the cache table."""
     conn.execute(INDEX_CACHE)
+    conn.execute(ORIGINS)
     conn.execute("BEGIN IMMEDIATE")
     try:
         conn.execute("UPDATE meta SET value = value WHERE key = 'schema_version'")

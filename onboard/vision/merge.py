@@ -19,11 +19,13 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from onboard.config import MapConfig, VisionConfig
 from onboard.errors import MapFileError
+from onboard.vision.camera import CameraModel
 from onboard.vision.features import Features
-from onboard.vision.localize import Query
+from onboard.vision.localize import LocalizeResult, Query
 from onboard.vision.mapping import Mapper
 from onboard.vision.mapstore import MapStore, StoredMap, camera_from_dict
 
@@ -63,6 +65,20 @@ def merge_maps(a: str | Path, b: str | Path, out: str | Path, vision: VisionConf
             raise
 
 
+def insert_other(mapper: Mapper, descriptors: NDArray[np.uint8], pixel: NDArray[np.floating[Any]],
+                 canonical: NDArray[np.floating[Any]], scale: NDArray[np.floating[Any]],
+                 orientation: NDArray[np.floating[Any]], camera: CameraModel, source: str, robot: str,
+                 thumbnail: bytes | None, origin: tuple[str, int] | None = None) -> LocalizeResult:
+    """Insert another robot's vertex (its stored features) into ``mapper`` through localization
+    (paper IV-B): its matched features become appearances of the map's features, the rest new
+    features, with edges to every vertex the verification accepts. Map merge and the team's
+    received keyframes (``origin``: the sender's robot id and vertex id) both come this way."""
+    feats = Features(np.asarray(pixel, np.float32), np.asarray(scale, np.float32),
+                     np.asarray(orientation, np.float32), descriptors)
+    return mapper.insert(Query(feats, np.asarray(canonical, np.float64), camera), source, robot=robot,
+                         thumbnail=thumbnail, origin=origin)
+
+
 def _link(src_b: MapStore, stored_b: StoredMap, out: Path, vision: VisionConfig | None, map_cfg: MapConfig | None,
           progress: Callable[[int, int], None] | None, meta: dict[str, Any]) -> MergeResult:
     mapper = Mapper(MapStore.open(out), camera_from_dict(meta["camera"]), vision, str(meta["robot"]), map_cfg)
@@ -72,10 +88,8 @@ def _link(src_b: MapStore, stored_b: StoredMap, out: Path, vision: VisionConfig 
     try:
         for i, rec in enumerate(stored_b.vertices):
             apps, desc = src_b.vertex_appearances(rec)
-            feats = Features(apps.pixel.astype(np.float32), apps.scale.astype(np.float32),
-                             apps.orientation.astype(np.float32), desc)
-            res = mapper.insert(Query(feats, apps.canonical, rec.camera), rec.source, robot=rec.robot,
-                                thumbnail=src_b.thumbnail(rec.id))
+            res = insert_other(mapper, desc, apps.pixel, apps.canonical, apps.scale, apps.orientation, rec.camera,
+                               rec.source, rec.robot, src_b.thumbnail(rec.id))
             if res.vertex is None:
                 raise MapFileError(f"{src_b.path}: vertex {rec.id} has no features")
             vertex_map[rec.id] = res.vertex
