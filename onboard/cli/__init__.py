@@ -43,6 +43,7 @@ COMMAND_MODULES = (
     "onboard.cli.bench_cmd",
     "onboard.cli.calibrate_cmd",
     "onboard.cli.view_cmd",
+    "onboard.cli.team_cmd",
 )
 
 

@@ -15,10 +15,11 @@ SIM_MODULES = (
     "onboard.cli.sim_servo_cmd",
     "onboard.cli.sim_device_cmd",
     "onboard.cli.sim_mission_cmd",
+    "onboard.cli.sim_team_cmd",
 )
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("sim", help="simulations: servo (Fig. 6), device (protocol robots), mission, campaign")
+    p = sub.add_parser("sim", help="simulations: servo (Fig. 6), device (protocol robots), mission, campaign, team")
     ssub = p.add_subparsers(dest="sim_command", metavar="LEVEL", required=True)
     register_modules(ssub, SIM_MODULES)

@@ -133,6 +133,7 @@ class TeamLink:
         self.phase = "mapping"
         self._archive = Archive(map_path, meta, robot)
         self.session = open_session(zenoh_config(cfg))
+        self._block = import_zenoh().CongestionControl.BLOCK
         try:
             prefix = f"onboard/{self.team}"
             self._subscriber = self.session.declare_subscriber(f"{prefix}/*/vertex/*", self._on_sample)
@@ -263,7 +264,8 @@ class TeamLink:
         origins = self._archive.origins()
         for v in pending:
             data = self._archive.keyframe(v, origins)
-            self.session.put(vertex_key(self.team, self.robot, v), data)
+            # BLOCK: wait for room in the TX queue (this thread, not the loop) rather than drop
+            self.session.put(vertex_key(self.team, self.robot, v), data, congestion_control=self._block)
             with self._lock:
                 self.stats.published += 1
                 self.stats.published_bytes.append(len(data))
@@ -288,7 +290,8 @@ class TeamLink:
                 break
             if any(lo <= remote <= hi for lo, hi in ranges.get(robot, ())):
                 continue
-            query.reply(vertex_key(self.team, robot, remote), self._archive.keyframe(v, origins, FLAG_CATCHUP))
+            query.reply(vertex_key(self.team, robot, remote), self._archive.keyframe(v, origins, FLAG_CATCHUP),
+                        congestion_control=self._block)
             sent += 1
         with self._lock:
             self.stats.answered += sent

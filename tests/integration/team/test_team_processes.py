@@ -114,6 +114,16 @@ def test_a_vertex_inserted_by_one_robot_appears_in_the_others_map_file(tmp_path:
     peers += [a, b]
     a.wait("holding p3at1's four keyframes", _holds("p3at1", 4))
     b.wait("holding create1's four keyframes", _holds("create1", 4))
+    # onboard team status, a third process: both members, 4 own vertices each, 8 held, none behind
+    cfg = tmp_path / "observer.yaml"
+    cfg.write_text(f"team:\n  enabled: true\n  name: {team_name}\n  listen: ''\n"
+                   f"  connect: tcp/127.0.0.1:{pa}\n")
+    out = subprocess.run([sys.executable, "-m", "onboard", "team", "status", "--config", str(cfg), "--json"],
+                         cwd=ROOT, capture_output=True, text=True, timeout=60)
+    assert out.returncode == 0, out.stderr
+    status = {m["robot"]: m for m in json.loads(out.stdout)["members"]}
+    assert sorted(status) == ["create1", "p3at1"]
+    assert all((m["alive"], m["vertices"], m["holds"], m["behind"]) == (True, 4, 8, 0) for m in status.values())
     a.finish()
     b.finish()
     with MapStore.open(a.map, readonly=True) as sa, MapStore.open(b.map, readonly=True) as sb:

@@ -1,0 +1,104 @@
+"""Received keyframes into the map (onboard.team.ingest) over a real loopback Zenoh session:
+twice, late or out of order changes nothing; the sender's edges and origins are kept."""
+
+from __future__ import annotations
+
+import json
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+zenoh = pytest.importorskip("zenoh")
+
+from onboard.bench.featureworld import CorridorWorld, descriptor_pool  # noqa: E402
+from onboard.config import TeamConfig, config_from_dict  # noqa: E402
+from onboard.sim.team import free_port  # noqa: E402
+from onboard.team.archive import Archive  # noqa: E402
+from onboard.team.ingest import TeamIngest  # noqa: E402
+from onboard.team.link import TeamLink, vertex_key  # noqa: E402
+from onboard.vision.mapping import Mapper  # noqa: E402
+from onboard.vision.mapstore import MapStore  # noqa: E402
+from tests.unit.map.conftest import CAM  # noqa: E402
+
+
+@pytest.fixture
+def world() -> CorridorWorld:
+    return CorridorWorld(seed=3, pool=descriptor_pool("procedural")[0])
+
+
+def _map_a(path: Path, world: CorridorWorld) -> None:
+    cfg = config_from_dict({"robot": {"name": "create"}, "camera": {"fx": CAM.fx, "fy": CAM.fy, "cx": CAM.cx,
+                                                                     "cy": CAM.cy}})
+    rng = np.random.default_rng(1)
+    with Mapper.open(path, cfg, synchronous="OFF") as m:
+        for z in (0.0, 1.0, 2.0, 3.0):
+            assert m.insert(world.view(z, m.camera, rng).features, f"a@{z:g}").inserted
+
+
+def _drain_until(ingest: TeamIngest, done: int, what: str) -> None:
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline:
+        ingest.drain(10)
+        s = ingest.link.snapshot()
+        if s.inserted + s.duplicates + s.malformed >= done:
+            return
+        time.sleep(0.02)
+    raise AssertionError(f"not {what}: {ingest.link.snapshot().counts()}")
+
+
+def test_keyframes_twice_late_and_out_of_order_change_nothing(tmp_path: Path, world: CorridorWorld) -> None:
+    a_path, b_path = tmp_path / "a.map", tmp_path / "b.map"
+    _map_a(a_path, world)
+    with MapStore.open(a_path) as store:
+        archive = Archive(a_path, store.meta, "create1")
+        origins = archive.origins()
+        messages = {v: archive.keyframe(v, origins) for v in range(4)}
+        a_edges = {(x, y) for x, y, _ in store.edges()}
+        archive.close()
+    port, team = free_port(), f"ingest{uuid.uuid4().hex[:8]}"
+    cfg = config_from_dict({"robot": {"name": "p3at"}, "camera": {"fx": 250.0, "fy": 252.0, "cx": 165.0, "cy": 118.0},
+                            "team": {"enabled": True, "name": team, "robot": "p3at1",
+                                     "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600}})
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    block = zenoh.CongestionControl.BLOCK
+    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
+        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
+        try:
+            ingest = TeamIngest(mapper, link, 2)
+            with zenoh.open(conf) as sender:
+                deadline = time.monotonic() + 20.0
+                while link.members() != ["p3at1"] or not sender.info.peers_zid():
+                    assert time.monotonic() < deadline, "the sender never connected"
+                    time.sleep(0.05)
+                order = [2, 0, 2, 3, 1, 0]  # out of order, twice, late
+                for v in order:
+                    sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
+                _drain_until(ingest, len(order), "all six handled")
+                counts = mapper.store.counts()
+                for v in order:  # everything once more: nothing changes
+                    sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
+                _drain_until(ingest, 2 * len(order), "the repeats handled")
+            s = link.snapshot()
+            assert (s.inserted, s.duplicates, s.malformed) == (4, 8, 0)
+            assert mapper.store.counts() == counts and mapper.n_vertices == 4
+            local = mapper.store.origins()
+            assert sorted(local) == [("create1", v) for v in range(4)]
+            b_edges = {(min(local[("create1", x)], local[("create1", y)]), max(local[("create1", x)],
+                        local[("create1", y)])) for x, y in a_edges}
+            assert b_edges <= {(x, y) for x, y, _ in mapper.store.edges()}  # A's edges, whatever the order
+            assert [mapper.vertex(local[("create1", v)]).source for v in range(4)] == ["a@0", "a@1", "a@2", "a@3"]
+        finally:
+            link.close()
+
+
+def test_a_team_config_listens_on_loopback_only_by_default() -> None:
+    team = config_from_dict({"team": {"enabled": True}}).team
+    assert team.endpoints("listen") == ["tcp/127.0.0.1:7447"] and team.connect == ""
+    assert team.multicast_scouting is False and TeamConfig().enabled is False
