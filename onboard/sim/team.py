@@ -98,19 +98,22 @@ def team_configs(robots: list[str], name: str) -> list[TeamConfig]:
 
 
 def settle(team: TeamIngest, members: int, limit_s: float = SETTLE_S) -> bool:
-    """After the route: drain and catch up until this map holds every other robot's vertices and
-    every other robot says it holds all (phase ``settled``), or ``limit_s``; whether it did."""
+    """After the route: drain and catch up until this map holds every vertex each other robot
+    reported once it had mapped its part, and each of them says it holds all (phase
+    ``settled``) or has left after mapping; or ``limit_s``. Whether it settled."""
     link = team.link
     link.phase = "mapped"
+    known: dict[str, dict[str, Any]] = {}
     deadline = time.monotonic() + limit_s
     while time.monotonic() < deadline:
         team.drain(link.cfg.queue)
-        others = [s for s in link.team_status() if s["robot"] != link.robot]
+        answers = {str(s["robot"]): s for s in link.team_status() if s["robot"] != link.robot}
+        known.update(answers)
         held = link.status()["held"]
-        done = [s for s in others if s.get("phase") in ("mapped", "settled")]
-        if len(done) >= members - 1 and all(held.get(s["robot"], 0) >= s.get("vertices", 0) for s in done):
+        mapped = [s for s in known.values() if s.get("phase") in ("mapped", "settled")]
+        if len(mapped) >= members - 1 and all(held.get(s["robot"], 0) >= s.get("vertices", 0) for s in mapped):
             link.phase = "settled"
-            if all(s.get("phase") == "settled" for s in done):
+            if all(s.get("phase") == "settled" or s["robot"] not in answers for s in mapped):
                 return True
         time.sleep(SETTLE_POLL_S)
     return False
@@ -188,6 +191,7 @@ class TeamRunResult:
     def summary(self) -> dict[str, Any]:
         sizes = np.array([b for p in self.parts for b in p.stats.published_bytes], float)
         lat = np.array([t * 1000 for p in self.parts for t in p.stats.latency_s], float)
+        net = np.array([t * 1000 for p in self.parts for t in p.stats.arrival_s], float)
         ok = sum(m.success for m in self.missions)
         return {
             "robots": [p.robot for p in self.parts],
@@ -195,7 +199,9 @@ class TeamRunResult:
             "own_vertices": {p.robot: len(p.poses) for p in self.parts},
             "shared_vertices": sum(p.stats.inserted + p.stats.caught_up for p in self.parts),
             "bytes_per_keyframe": _stats(sizes),
+            # publish -> in the other's map (live keyframes; the rest came by catch-up), and its network share
             "latency_ms": {"p50": _pct(lat, 50), "p95": _pct(lat, 95), "samples": len(lat)},
+            "network_latency_ms": {"p50": _pct(net, 50), "p95": _pct(net, 95)},
             "settled": {p.robot: p.settled for p in self.parts},
             "counts": {p.robot: p.stats.counts() for p in self.parts},
             "missions": [dataclasses.asdict(m) for m in self.missions],

@@ -47,11 +47,11 @@ class TeamIngest:
     def drain(self, limit: int) -> int:
         """Insert up to ``limit`` received keyframes; the number inserted."""
         inserted = 0
-        for data in self.link.take(limit):
-            inserted += self._ingest(data)
+        for data, arrived in self.link.take(limit):
+            inserted += self._ingest(data, arrived)
         return inserted
 
-    def _ingest(self, data: bytes) -> int:
+    def _ingest(self, data: bytes, arrived: float) -> int:
         try:
             kf = decode(data, self.link.max_bytes)
         except TeamMessageError as err:
@@ -71,7 +71,7 @@ class TeamIngest:
         self._add_edges(res.vertex, kf)
         self.link.count("caught_up" if kf.flags & FLAG_CATCHUP else "inserted")
         if not kf.flags & FLAG_CATCHUP:
-            self.link.note_latency(time.time() - kf.sent)
+            self.link.note_latency(time.time() - kf.sent, arrived - kf.sent)
         return 1
 
     def _add_edges(self, vertex: int, kf: Keyframe) -> None:

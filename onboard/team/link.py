@@ -110,6 +110,8 @@ class TeamStats:
     answered: int = 0
     #: publish -> inserted into this map, seconds (live messages; both clocks are wall clocks)
     latency_s: list[float] = field(default_factory=list)
+    #: publish -> arrived in the inbox, seconds (the network's share of latency_s)
+    arrival_s: list[float] = field(default_factory=list)
 
     def counts(self) -> dict[str, int]:
         return {k: v for k, v in vars(self).items() if isinstance(v, int)}
@@ -123,7 +125,9 @@ class TeamLink:
         self.max_bytes = cfg.max_message_kb * 1024
         self.stats = TeamStats()
         self._lock = threading.Lock()
-        self._inbox: collections.deque[bytes] = collections.deque()
+        #: message, arrival time (Unix), origin named by its key
+        self._inbox: collections.deque[tuple[bytes, float, tuple[str, int]]] = collections.deque()
+        self._waiting_ids: set[tuple[str, int]] = set()  # the origins in the inbox (catch-up skips them)
         self._outbox: collections.deque[int] = collections.deque()
         self._wake = threading.Event()
         self._closed = False
@@ -157,18 +161,22 @@ class TeamLink:
             self._outbox.append(vertex)
         self._wake.set()
 
-    def take(self, n: int) -> list[bytes]:
-        """Up to ``n`` received messages, oldest first."""
+    def take(self, n: int) -> list[tuple[bytes, float]]:
+        """Up to ``n`` received messages and their arrival times (Unix time), oldest first."""
         with self._lock:
-            return [self._inbox.popleft() for _ in range(min(n, len(self._inbox)))]
+            out = [self._inbox.popleft() for _ in range(min(n, len(self._inbox)))]
+            self._waiting_ids.clear()
+            self._waiting_ids.update(origin for *_, origin in self._inbox)
+        return [(data, arrived) for data, arrived, _ in out]
 
     def count(self, what: str, n: int = 1) -> None:
         with self._lock:
             setattr(self.stats, what, getattr(self.stats, what) + n)
 
-    def note_latency(self, seconds: float) -> None:
+    def note_latency(self, inserted_s: float, arrived_s: float) -> None:
         with self._lock:
-            self.stats.latency_s.append(seconds)
+            self.stats.latency_s.append(inserted_s)
+            self.stats.arrival_s.append(arrived_s)
 
     def members(self) -> list[str]:
         """The robots whose liveliness token is alive (this one included)."""
@@ -178,7 +186,7 @@ class TeamLink:
     def snapshot(self) -> TeamStats:
         with self._lock:
             return dataclasses.replace(self.stats, published_bytes=list(self.stats.published_bytes),
-                                       latency_s=list(self.stats.latency_s))
+                                       latency_s=list(self.stats.latency_s), arrival_s=list(self.stats.arrival_s))
 
     @property
     def waiting(self) -> int:
@@ -209,6 +217,7 @@ class TeamLink:
         parts = str(sample.key_expr).split("/")
         if len(parts) != 5 or parts[2] == self.robot:
             return  # our own keyframe (echoed, or served back by a mate)
+        origin = (parts[2], int(parts[4])) if parts[4].isdigit() and len(parts[4]) < 10 else (parts[2], -1)
         size = len(sample.payload)
         with self._lock:
             self.stats.received += 1
@@ -220,7 +229,8 @@ class TeamLink:
                 return
         data = sample.payload.to_bytes()
         with self._lock:
-            self._inbox.append(data)
+            self._inbox.append((data, time.time(), origin))
+            self._waiting_ids.add(origin)
 
     def _on_reply(self, reply: Any) -> None:
         if reply.ok is not None:
@@ -301,7 +311,13 @@ class TeamLink:
             room = self.cfg.queue - len(self._inbox)
         if room <= 0 or len(self.members()) < 2:
             return
-        payload = json.dumps({"have": {r: to_ranges(ids) for r, ids in self._archive.held().items()},
+        have = self._archive.held()
+        with self._lock:
+            waiting = set(self._waiting_ids)
+        for robot, remote in waiting:  # what waits in the inbox needs no second copy
+            if remote >= 0:
+                have.setdefault(robot, []).append(remote)
+        payload = json.dumps({"have": {r: to_ranges(sorted(set(ids))) for r, ids in have.items()},
                               "max": min(room, MAX_REPLIES)})
         # no consolidation: replies stream in as the peers send them (the ingest drops duplicates)
         self.session.get(f"onboard/{self.team}/*/vertex/*", self._on_reply, payload=payload,
