@@ -36,6 +36,11 @@ class Archive:
         n = int(self.store.conn.execute("SELECT count(*) FROM vertices").fetchone()[0])
         return {v: received.get(v, (self.robot, v)) for v in range(n)}
 
+    def recent(self, seconds: float) -> set[int]:
+        """Local vertices inserted less than ``seconds`` ago (by this map's clock)."""
+        rows = self.store.conn.execute("SELECT id FROM vertices WHERE created > ?", (time.time() - seconds,))
+        return {int(r[0]) for r in rows}
+
     def held(self) -> dict[str, list[int]]:
         """Robot -> the sorted vertex ids (theirs) this map holds."""
         out: dict[str, list[int]] = {}

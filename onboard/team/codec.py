@@ -11,8 +11,9 @@ that order, each of a length the header declares::
     thumbnail (JPEG)
 
 The features are the paper's canonical zero-tilt coordinates (Section III-A), so a robot with
-another camera height or tilt matches them as they are. A keyframe of 300 SIFT features and a
-96 px thumbnail is about 50 kB (152 bytes per feature). Decoding checks every length against
+another camera height or tilt matches them as they are. A keyframe costs 152 bytes per feature
+plus about 2.5 kB (header, texts, edges, a 96 px JPEG thumbnail of ~2 kB): about 115 kB for the
+~760 features of a simulated 320x240 keyframe. Decoding checks every length against
 :data:`LIMITS` and against the message's size *before* it slices or allocates, then the records
 with the map's own checks (:mod:`onboard.vision.mapcheck`, the checks a hostile map file gets):
 anything else is a :class:`~onboard.errors.TeamMessageError`, counted and dropped by the caller.

@@ -45,6 +45,8 @@ MAX_QUERY_BYTES = 262_144
 MAX_REPLIES = 256
 #: how long a catch-up query waits for its replies (s)
 QUERY_TIMEOUT_S = 5.0
+#: a catch-up answer leaves out the vertices inserted this recently (s): they travel live
+LIVE_GRACE_S = 1.0
 #: the link thread's idle wake-up (s)
 IDLE_S = 0.02
 
@@ -294,11 +296,12 @@ class TeamLink:
             return  # not a catch-up query of ours: nothing to answer
         ranges, limit = have
         origins = self._archive.origins()
+        fresh = self._archive.recent(LIVE_GRACE_S)  # on their way live: a second copy would only cost
         sent = 0
         for v, (robot, remote) in origins.items():
             if sent >= limit:
                 break
-            if any(lo <= remote <= hi for lo, hi in ranges.get(robot, ())):
+            if v in fresh or any(lo <= remote <= hi for lo, hi in ranges.get(robot, ())):
                 continue
             query.reply(vertex_key(self.team, robot, remote), self._archive.keyframe(v, origins, FLAG_CATCHUP),
                         congestion_control=self._block)

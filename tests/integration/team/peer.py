@@ -66,11 +66,16 @@ def main() -> None:
                 team.drain(team.per_job)
             stats = team.link.snapshot()
             print(json.dumps({"i": i, "vertices": mapper.n_vertices, "own": own,
+                              "latency_ms": _p50_p95(stats.latency_s), "arrival_ms": _p50_p95(stats.arrival_s),
                               "origins": sorted(mapper.store.origins()), "members": team.link.members(),
                               "counts": stats.counts(), "t": round(time.time(), 3)}), flush=True)
             if Path(args.stop).exists():
                 break
             time.sleep(args.period if math.isfinite(args.period) else 0.05)
+
+
+def _p50_p95(seconds: list[float]) -> list[float] | None:
+    return [round(float(np.percentile(seconds, q)) * 1000, 1) for q in (50, 95)] if seconds else None
 
 
 if __name__ == "__main__":
