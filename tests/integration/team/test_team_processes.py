@@ -197,8 +197,14 @@ def test_malformed_and_oversized_messages_are_counted_and_dropped(tmp_path: Path
     with zenoh.open(conf) as hostile:  # a second process: this test's own session
         tok = hostile.liveliness().declare_token(f"onboard/{team_name}/mallory/alive")
         a.wait("seeing mallory", lambda s: "mallory" in s["members"])
-        before = a.last
         key = f"onboard/{team_name}/mallory/vertex"
+        publisher = hostile.declare_publisher(f"{key}/1")
+        deadline = time.monotonic() + WAIT_S
+        while not publisher.matching_status:  # create1's subscriber is known here: puts will reach it
+            assert time.monotonic() < deadline, "create1's subscriber never reached this session"
+            time.sleep(0.02)
+        publisher.undeclare()
+        before = a.last
         hostile.put(f"{key}/1", b"OBKF\x01garbage")  # truncated
         hostile.put(f"{key}/2", b"\x00" * 1000)  # not a keyframe
         hostile.put(f"{key}/3", b"OBKF" + b"\xff" * (300 * 1024))  # beyond max_message_kb (256)

@@ -38,6 +38,16 @@ def _map_a(path: Path, world: CorridorWorld) -> None:
             assert m.insert(world.view(z, m.camera, rng).features, f"a@{z:g}").inserted
 
 
+def _wait_subscribed(sender: object, team: str) -> None:
+    """Until the sender's session knows the robot's subscriber (a put before that goes nowhere)."""
+    publisher = sender.declare_publisher(vertex_key(team, "create1", 0))  # type: ignore[attr-defined]
+    deadline = time.monotonic() + 20.0
+    while not publisher.matching_status:
+        assert time.monotonic() < deadline, "the robot's subscriber never reached the sender"
+        time.sleep(0.02)
+    publisher.undeclare()
+
+
 def _drain_until(ingest: TeamIngest, done: int, what: str) -> None:
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
@@ -73,10 +83,7 @@ def test_keyframes_twice_late_and_out_of_order_change_nothing(tmp_path: Path, wo
         try:
             ingest = TeamIngest(mapper, link, 2)
             with zenoh.open(conf) as sender:
-                deadline = time.monotonic() + 20.0
-                while link.members() != ["p3at1"] or not sender.info.peers_zid():
-                    assert time.monotonic() < deadline, "the sender never connected"
-                    time.sleep(0.05)
+                _wait_subscribed(sender, team)
                 order = [2, 0, 2, 3, 1, 0]  # out of order, twice, late
                 for v in order:
                     sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
@@ -102,3 +109,43 @@ def test_a_team_config_listens_on_loopback_only_by_default() -> None:
     team = config_from_dict({"team": {"enabled": True}}).team
     assert team.endpoints("listen") == ["tcp/127.0.0.1:7447"] and team.connect == ""
     assert team.multicast_scouting is False and TeamConfig().enabled is False
+
+
+def test_a_flood_is_dropped_beyond_the_queue_counted_and_inserted_a_few_a_job(tmp_path: Path,
+                                                                             world: CorridorWorld) -> None:
+    a_path, b_path = tmp_path / "a.map", tmp_path / "b.map"
+    _map_a(a_path, world)
+    with MapStore.open(a_path) as store:
+        archive = Archive(a_path, store.meta, "create1")
+        origins = archive.origins()
+        messages = [archive.keyframe(v, origins) for v in range(4)]
+        archive.close()
+    port, team = free_port(), f"flood{uuid.uuid4().hex[:8]}"
+    cfg = config_from_dict({"robot": {"name": "p3at"}, "team": {
+        "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600,
+        "queue": 2}})
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
+        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
+        try:
+            ingest = TeamIngest(mapper, link, 1)
+            with zenoh.open(conf) as sender:
+                _wait_subscribed(sender, team)
+                for v, data in enumerate(messages):
+                    sender.put(vertex_key(team, "create1", v), data, congestion_control=zenoh.CongestionControl.BLOCK)
+                deadline = time.monotonic() + 20.0
+                while link.snapshot().received < 4:
+                    assert time.monotonic() < deadline, f"not all received: {link.snapshot().counts()}"
+                    time.sleep(0.02)
+            s = link.snapshot()
+            assert (s.received, s.queue_full) == (4, 2) and link.waiting == 2  # two wait, two were dropped
+            assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 1]  # one a job
+            assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 2]
+            assert ingest.drain(ingest.per_job) == 0 and sorted(mapper.store.origins()) == [("create1", 0),
+                                                                                         ("create1", 1)]
+        finally:
+            link.close()
