@@ -209,6 +209,8 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
     if settings.runlog_path is not None:
         settings.runlog_path.parent.mkdir(parents=True, exist_ok=True)
         writer = RunLogWriter(settings.runlog_path, RunHeader.create(cfg, mode=name, simulated=settings.simulated))
+    # the camera's start-up (a webcam's first grab, the sim's grabber thread) before the first tick, not in it
+    robot.camera.latest()
     loop = Loop.from_config(cfg.control, clock=settings.clock, emergency_stop=robot.emergency_stop,
                             max_seconds=settings.max_seconds, runlog=writer, notifier=settings.notifier,
                             status=mode.status, on_status=settings.on_status)

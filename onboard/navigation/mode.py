@@ -18,17 +18,22 @@ computed for another phase or waypoint than the current one is dropped. While fo
 tick without a new percept keeps the last command; a waypoint observation is brought to now
 with odometry and the pan angle (:func:`~onboard.navigation.percept.aged`); and when the newest
 observation is older than ``control.max_observation_age_s`` the servo's motion stops (event
-"stale") until a fresh one comes. Turning and backing off run on odometry alone, and the safety
-stops (bump, cliff, the loop's watchdog and signals) never wait on perception.
+"stale") until a fresh one comes. Everything slow runs in the job, never on the tick: SIFT,
+localization, choosing the place and planning the route (:mod:`~onboard.navigation.route`),
+and the observation of the waypoint after the current one that decides passing it (asked of
+the frame after a waypoint is reached or its servo timed out: :attr:`NavigationMode.check_next`).
+Turning and backing off run on odometry alone, and the safety stops (bump, cliff, the loop's
+watchdog and signals) never wait on perception.
 """
 
 from __future__ import annotations
 
 import logging
 import math
+from collections.abc import Sequence
 from typing import Any
 
-from onboard.control.observation import USABLE_STATUS, ServoObservation, servo_params
+from onboard.control.observation import ServoObservation, servo_params
 from onboard.control.servo import FourStageServo, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers.base import Frame, Pose2D
@@ -37,15 +42,15 @@ from onboard.loop import Tick
 from onboard.navigation.motion import BackOff, Turn
 from onboard.navigation.outcome import NavigationOutcome, Phase
 from onboard.navigation.percept import Percept, aged, observe_target
+from onboard.navigation.route import Destination, Route, choose_place, plan_route
 from onboard.navigation.sweep import Sweep
 from onboard.navigation.target import Target
 from onboard.perception import Perception, View
 from onboard.perception_worker import Job, PerceptionWorker
 from onboard.robot import Robot, drive, odometry_record
 from onboard.runlog import TickRecord
-from onboard.vision.localize import LocalizeResult, Query
+from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
-from onboard.vision.planning import plan
 
 log = logging.getLogger(__name__)
 
@@ -91,6 +96,9 @@ class NavigationMode:
         #: the command of the last waypoint observation, kept until the next one (or until stale)
         self.held = STOP
         self.stale = False
+        #: following: whether the waypoint after the current one verifies from here is asked of the
+        #: next frame (after a waypoint was reached, or the servo timed out): passing is decided then
+        self.check_next = False
         self.sweep: Sweep | None = None
         self.waypoints: list[Target] = []
         self.state: ServoState = self.servo.initial_state()
@@ -145,25 +153,22 @@ class NavigationMode:
         self.heading_waived = False
         self.waypoints, self.sweep = [], None
         self.phase = Phase.LOCALIZE
+        self.epoch += 1  # a route in flight was planned to the old goal
         self.robot.emergency_stop()
         log.info("new goal from the web view: vertex %d", vertex)
         return f"new goal: vertex {vertex}; localizing and re-planning"
 
-    def _plan_from(self, vertex: int) -> None:
-        """Dijkstra from the vertex the robot localized at to the goal's.
+    def _destination(self) -> Destination:
+        """What the localize job plans to and around (a copy: the job runs while the tick goes on)."""
+        return Destination(self.goal_label, self.goal_query, self.goal_vertex, frozenset(self.avoid),
+                           self.link_inliers, self.control.plan_min_inliers)
 
-        The first waypoint is that vertex itself: its view verified from here, so the servo has
-        the overlap it needs (the next vertex along the path may not be visible yet). The last
-        waypoint is the goal image itself, not its vertex: that is the view to reach.
-        """
-        path = plan(self.mapper.graph, vertex, self.goal_vertex, min_weight=self.control.plan_min_inliers,
-                    avoid=frozenset(self.avoid)).path
-        self.outcome.path = path
-        targets = [Target.of_vertex(self.mapper, v) for v in path[:-1]]
-        targets.append(Target.of_view(self.goal_label, self.goal_query, self.goal_vertex))
-        self.waypoints = targets
+    def _take_route(self, place: int, route: Route) -> None:
+        """Follow ``route``, planned by the localize job from ``place`` (:func:`.route.plan_route`)."""
+        self.outcome.path = list(route.path)
+        self.waypoints = list(route.waypoints)
         self._restart_servo()
-        log.info("plan from vertex %d: %s", vertex, path)
+        log.info("plan from vertex %d: %s", place, list(route.path))
 
     # status ------------------------------------------------------------------------------------
 
@@ -197,25 +202,39 @@ class NavigationMode:
     def _key(self) -> tuple[Any, ...]:
         """What a percept is computed for: the phase (its epoch) and the current waypoint."""
         following = self.phase in (Phase.FOLLOW, Phase.SWEEP) and self.waypoints
-        return (self.epoch, self.phase, self.waypoints[0].label if following else None)
+        return (self.epoch, self.phase, self.waypoints[0].label if following else None,
+                self.check_next and self.phase == Phase.FOLLOW)
 
     def perceive(self, phi: float, pose: Pose2D, t: float) -> Job[Percept] | None:
         """The perception job for the current phase, for a frame taken at pan angle ``phi`` and
-        odometry ``pose`` at time ``t``: SIFT, then the global localization while localizing,
-        the current waypoint's observation while following or sweeping; None in the open-loop
-        phases (turn, back off). The job reads nothing of the navigation's state when it runs."""
+        odometry ``pose`` at time ``t``: SIFT, then while localizing the global localization, the
+        place and the route from it (:mod:`~onboard.navigation.route`) and the observation of its
+        second waypoint; while following or sweeping the current waypoint's observation (and the
+        next one's while sweeping, or when :attr:`check_next` asks for it); None in the open-loop
+        phases (turn, back off). Everything slow is here, none of it on the control tick; the job
+        reads nothing of the navigation's state that a tick may change while it runs."""
         key = self._key()
         if self.phase == Phase.LOCALIZE:
+            dest = self._destination()
+
             def localize(frame: Frame) -> Percept:
                 view = self.perception.see(frame)
-                return Percept(key, view, phi, pose, localized=self.mapper.localize(view.query))
+                res = self.mapper.localize(view.query)
+                place = choose_place(res, dest)
+                route = plan_route(self.mapper, place, dest) if place is not None else None
+                after = route.waypoints[1] if route is not None and _can_pass(route.waypoints) else None
+                return Percept(key, view, phi, pose, localized=res, place=place, route=route,
+                               next_observation=self._observe(view, phi, 0.0, after) if after else None)
             return localize
         if self.phase in (Phase.FOLLOW, Phase.SWEEP):
             target, t_obs = self.waypoints[0], t if self.phase == Phase.FOLLOW else 0.0
+            asked = self.phase == Phase.SWEEP or self.check_next
+            after = self.waypoints[1] if asked and _can_pass(self.waypoints) else None
 
             def observe(frame: Frame) -> Percept:
                 view = self.perception.see(frame)
-                return Percept(key, view, phi, pose, observation=self._observe(view, phi, t_obs, target))
+                return Percept(key, view, phi, pose, observation=self._observe(view, phi, t_obs, target),
+                               next_observation=self._observe(view, phi, 0.0, after) if after else None)
             return observe
         return None
 
@@ -278,21 +297,20 @@ class NavigationMode:
         """Global localization (paper IV-B): sweep the camera, then turn the robot, until a vertex verifies."""
         res = percept.localized
         assert res is not None
-        view, phi = percept.view, percept.phi
-        place = self._place(res)
+        view, phi, place = percept.view, percept.phi, percept.place
         if place is not None:
             self.outcome.accepted.append((view.frame.seq, place, "localize"))
             self.vertex = place
             self.sweep = None
             self.turns = 0
             self.robot.pan.set_target(phi)
-            try:
-                self._plan_from(self.vertex)
-            except PlanningError as err:
-                self._finish(False, f"unreachable: {err}")
+            assert percept.route is not None
+            if percept.route.error is not None:
+                self._finish(False, f"unreachable: {percept.route.error}")
                 return "unreachable"
+            self._take_route(place, percept.route)
             self.phase = Phase.FOLLOW
-            self._skip_visible(view, phi)
+            self._skip_visible(percept)
             return "localized"
         if self.sweep is None:
             self.sweep = Sweep.around(self.robot.pan, 0.0)
@@ -308,20 +326,6 @@ class NavigationMode:
             self.phase = Phase.TURN
             return "turn"
         return None
-
-    def _place(self, res: LocalizeResult) -> int | None:
-        """The vertex localized at, or the best other verified candidate when that one is avoided.
-
-        None when nothing verifies, or only avoided vertices do: the servo drove into something on
-        its way to those from here, so the robot looks on (sweeps, turns) for another place.
-        """
-        if not res.ok or res.vertex is None:
-            return None
-        if res.vertex not in self.avoid:
-            return res.vertex
-        others = [c for c in res.candidates if c.vertex not in self.avoid and c.inliers >= self.link_inliers
-                  and c.status in USABLE_STATUS]
-        return max(others, key=lambda c: c.inliers).vertex if others else None
 
     def _hazard(self, stop: SafetyStop, cmd: Command, t: float) -> str:
         """A safety stop while driving. A bump: back away from it, then localize and re-plan (as
@@ -382,19 +386,19 @@ class NavigationMode:
         """The view verifies as well as a map edge, with a baseline the servo can steer along."""
         return obs.baseline_defined and obs.inliers >= self.link_inliers
 
-    def _skip_visible(self, view: View, phi: float) -> bool:
-        """Pass the next intermediate waypoint when the one after it already verifies from here.
+    def _skip_visible(self, percept: Percept) -> bool:
+        """Pass the next intermediate waypoint when the one after it already verifies from here
+        (``percept.next_observation``: the job observed it when the phase asked).
 
         The vertex the robot localized at may be right where it stands (no baseline to servo
         along), and keyframes are dense: servoing to each one costs a stop and a re-alignment.
         One at a time, so the robot never cuts the map's corners by more than a vertex.
         """
-        if len(self.waypoints) < 2 or self.waypoints[0].final:
-            return False
-        if not self._seen_well(self._observe(view, phi, 0.0, self.waypoints[1])):
+        after = percept.next_observation
+        if not _can_pass(self.waypoints) or after is None or not self._seen_well(after):
             return False
         if self.waypoints[1].vertex is not None:
-            self.outcome.accepted.append((view.frame.seq, self.waypoints[1].vertex, "skip"))
+            self.outcome.accepted.append((percept.view.frame.seq, self.waypoints[1].vertex, "skip"))
         self.waypoints.pop(0)
         self.outcome.skipped += 1
         self._restart_servo()
@@ -404,14 +408,21 @@ class NavigationMode:
         """A new target (or the same one found again): the servo and the passing count start over."""
         self.state = self.servo.initial_state()
         self.passing = 0
+        self.check_next = False
 
     def _follow(self, percept: Percept, tick: Tick) -> tuple[Command, str | None, int]:
         target = self.waypoints[0]
         assert percept.observation is not None
         turned = self.robot.base.odometry().theta - percept.pose.theta
         obs = aged(percept.observation, math.atan2(math.sin(turned), math.cos(turned)), self.robot.pan.angle())
-        view, phi = percept.view, percept.phi
+        phi = percept.phi
         self.last_obs = obs
+        if self.check_next:  # asked after a waypoint was reached or the servo timed out: decided now
+            self.check_next = False
+            if self._skip_visible(percept):
+                return STOP, "skip", obs.matches
+            if self.state.stage == Stage.TIMED_OUT:
+                return STOP, self._replan(f"{target.label} timed out"), obs.matches
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
         # an intermediate waypoint only has to be passed close by: stage 3 within waypoint_err_pix_px
@@ -435,7 +446,7 @@ class NavigationMode:
                 self._finish(True, "reached the goal view")
                 return STOP, "goal", obs.matches
             self._restart_servo()
-            self._skip_visible(view, phi)
+            self.check_next = _can_pass(self.waypoints)  # pass the next one too? the next frame tells
             cmd = STOP
         elif (self.state.stage == Stage.TIMED_OUT and target.final and not self.heading_waived
               and self.state.failed_in == Stage.ROTATE_ROBOT and obs.inliers >= self.link_inliers):
@@ -450,10 +461,13 @@ class NavigationMode:
             cmd, event = STOP, "keep heading"
         elif self.state.stage == Stage.TIMED_OUT:
             # the servo does not converge on a view it sees: pass the waypoint if the next one
-            # verifies, else relocalize and re-plan (a sweep would only find the same view again)
+            # verifies (the next frame tells), else relocalize and re-plan (a sweep would only
+            # find the same view again)
             log.info("%s: %s", target.label, self.state.reason)
             cmd = STOP
-            event = "skip" if self._skip_visible(view, phi) else self._replan(f"{target.label} timed out")
+            self.check_next = _can_pass(self.waypoints)
+            if not self.check_next:
+                event = self._replan(f"{target.label} timed out")
         elif self.state.needs_recovery:
             log.info("%s: %s; sweeping the camera", target.label, self.state.reason)
             self.phase = Phase.SWEEP
@@ -484,7 +498,7 @@ class NavigationMode:
         found = obs.usable and obs.inliers >= self.link_inliers
         if found and target.vertex is not None:
             self.outcome.accepted.append((view.frame.seq, target.vertex, "found"))
-        if found or self._skip_visible(view, phi):
+        if found or self._skip_visible(percept):
             self.phase = Phase.FOLLOW
             self.sweep = None
             self._restart_servo()
@@ -493,6 +507,11 @@ class NavigationMode:
         if self._sweep_advance(phi):
             return self._replan(f"{target.label} not found"), obs.matches
         return None, obs.matches
+
+
+def _can_pass(waypoints: Sequence[Target]) -> bool:
+    """The first of ``waypoints`` is an intermediate one, with another after it to pass to."""
+    return len(waypoints) >= 2 and not waypoints[0].final
 
 
 def _finite(x: float) -> float | None:

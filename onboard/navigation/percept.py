@@ -31,6 +31,7 @@ import numpy as np
 
 from onboard.control.observation import ServoObservation, observe
 from onboard.drivers.base import Pose2D
+from onboard.navigation.route import Route
 from onboard.navigation.target import Target
 from onboard.perception import View
 from onboard.vision.camera import CameraModel
@@ -43,8 +44,11 @@ from onboard.vision.localize import LocalizeResult
 class Percept:
     """One frame's perception for one phase: what it was computed for (``key``: the phase and
     waypoint of the navigation when the frame was offered), the view, the pan angle and the
-    odometry pose at capture, and either the global localization (phase localize) or the
-    observation of the current waypoint (phases follow and sweep)."""
+    odometry pose at capture, and either the global localization (phase localize: with the
+    place chosen and the route planned from it) or the observation of the current waypoint
+    (phases follow and sweep). ``next_observation`` is the observation of the waypoint after the
+    current one (of the route's second waypoint while localizing), when the phase asked for it:
+    whether that one already verifies from here decides passing the current one."""
 
     key: tuple[Any, ...]
     view: View
@@ -52,6 +56,9 @@ class Percept:
     pose: Pose2D
     localized: LocalizeResult | None = None
     observation: ServoObservation | None = None
+    place: int | None = None
+    route: Route | None = None
+    next_observation: ServoObservation | None = None
 
 
 def aged(obs: ServoObservation, d_theta: float, phi_now: float) -> ServoObservation:

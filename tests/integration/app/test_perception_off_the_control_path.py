@@ -1,6 +1,7 @@
 """A slow perception worker never delays a control tick or a safety stop (issue 13).
 
-The Create maps through the real mapping loop on a simulated clock, with perception in a real
+Navigating, everything slow is perception's job: the last test checks the map is read only
+from inside one. Mapping, the Create maps through the real mapping loop on a simulated clock, with perception in a real
 thread whose job blocks until the test releases it. While it blocks, the loop must tick in
 every slot, and a bump must stop the wheels on the tick the driver reads it.
 """
@@ -13,10 +14,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from onboard.app import LoopSettings, run_mapping
+from onboard.app import LoopSettings, goal_query, run_mapping, run_navigation
 from onboard.clock import SimClock
 from onboard.drivers.base import Frame, Pose2D
-from onboard.perception_worker import Job, ThreadedPerception
+from onboard.perception_worker import ChargedPerception, Job, ThreadedPerception
 from onboard.robot import Robot
 from onboard.runlog import read_runlog
 from onboard.sim.rig import RouteTeleop, SimRig
@@ -24,6 +25,7 @@ from onboard.sim.robots import robot_config
 from onboard.sim.world import default_world
 from onboard.teleop.bindings import Twist
 from onboard.vision.mapping import Mapper
+from tests.integration.app.test_navigation_recovery import START, build_corridor
 
 
 class GatedPerception(ThreadedPerception[Any]):
@@ -98,3 +100,70 @@ def test_a_blocked_perception_job_delays_no_tick_and_no_bump_stop(tmp_path: Path
     before = [w for t, w in teleop.wheels if t < bumps[0].t][-1]
     after = next(w for t, w in teleop.wheels if t > bumps[0].t)
     assert min(before) > 0.0 and after == (0.0, 0.0)
+
+
+class JobWatch(ChargedPerception[Any]):
+    """The simulated worker (jobs run inline when offered, at ``cpu_scale`` 0), noting whether the
+    loop has started (offered a frame) and whether a job is running."""
+
+    def __init__(self, robot: Robot) -> None:
+        super().__init__(robot.camera.clock, 0.0)
+        self.started = self.in_job = False
+
+    def offer(self, frame: Frame, job: Job[Any]) -> None:
+        self.started = self.in_job = True
+        try:
+            super().offer(frame, job)
+        finally:
+            self.in_job = False
+
+
+class WatchedMapper(Mapper):
+    """The real mapper, noting for every read of a place (localization, a vertex's features for a
+    waypoint) whether a perception job made it."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self.worker: JobWatch | None = None
+        self.reads: list[tuple[str, bool]] = []
+
+    def _note(self, what: str) -> None:
+        if self.worker is not None and self.worker.started:  # not the set-up (the goal's vertex, before the loop)
+            self.reads.append((what, self.worker.in_job))
+
+    def localize(self, *args: Any, **kwargs: Any) -> Any:
+        self._note("localize")
+        return super().localize(*args, **kwargs)
+
+    def features_of(self, vertex: int) -> Any:
+        self._note(f"features of {vertex}")
+        return super().features_of(vertex)
+
+
+def test_navigation_localizes_plans_and_reads_waypoints_only_in_perception_jobs(tmp_path: Path) -> None:
+    """Planning the route, reading the waypoints' views and the observation that decides passing
+    a waypoint are perception's work, not the control tick's: a tick that did them would wait on
+    them (issue 13 measured 250-390 ms control stages on the ticks that re-planned or passed)."""
+    corridor = build_corridor(tmp_path / "map.sqlite")
+    clock = SimClock()
+    rig = SimRig("watched", corridor.cfg, corridor.world, clock, START, seed=1)
+    try:
+        with WatchedMapper.open(corridor.map_path, rig.cfg) as mapper:
+            def make(robot: Robot) -> JobWatch:
+                mapper.worker = JobWatch(robot)
+                return mapper.worker
+
+            goal = goal_query(corridor.goal_image, corridor.camera, corridor.cfg)
+            settings = LoopSettings(clock, simulated=True, max_seconds=90.0, runlog_path=tmp_path / "nav.jsonl",
+                                    perception=make)
+            result = run_navigation(rig.robot, mapper, goal, settings, goal_label="goal")
+    finally:
+        rig.close()
+    assert result.navigation is not None and result.navigation.success, result.navigation
+    events = [t.record.event for t in read_runlog(tmp_path / "nav.jsonl").ticks]
+    outcome = result.navigation
+    assert "localized" in events and outcome.path  # it planned a route...
+    assert outcome.skipped + outcome.waypoints >= 1  # ...and passed a waypoint (servoed to it, or seen past it)
+    assert any(what.startswith("features of") for what, _ in mapper.reads)  # the route's waypoints were read
+    on_the_tick = [what for what, in_job in mapper.reads if not in_job]
+    assert on_the_tick == [], on_the_tick
