@@ -67,9 +67,13 @@ def intrinsics(text: str) -> str:
     return text
 
 
-CPU_SCALE_HELP = ("simulated runs: charge perception's measured CPU time times K (0 = free compute, the default; "
+#: the compute charge of simulated missions, campaigns and the demo: this computer's speed (issue 13)
+SIM_CPU_SCALE = 1.0
+
+CPU_SCALE_HELP = ("simulated runs: charge perception's measured CPU time times K (0 = free compute; "
                   "1 = this computer; 4 ~ a Raspberry Pi 4). With K > 0 a seed's run may differ from run to run: "
-                  "the measured time varies, and with it the tick a result lands on")
+                  "the measured time varies, and with it the tick a result lands on; K = 0 is reproducible")
+SIM_CPU_SCALE_HELP = f"{CPU_SCALE_HELP} (default {SIM_CPU_SCALE:g})"
 
 
 def cpu_scale(text: str) -> float:

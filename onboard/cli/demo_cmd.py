@@ -7,7 +7,7 @@ import importlib.util
 import math
 from itertools import pairwise
 
-from onboard.cli.args import CPU_SCALE_HELP, cpu_scale, output_dir, seed
+from onboard.cli.args import SIM_CPU_SCALE, SIM_CPU_SCALE_HELP, cpu_scale, output_dir, seed
 from onboard.cli.output import STDERR, progress
 from onboard.cli.sim_mission_cmd import add_world_option, mission_report
 from onboard.sim.demo_goal import demo_goal
@@ -20,7 +20,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     add_world_option(p)
     p.add_argument("--out", default="demo-out", metavar="DIR", help="pictures, map and run logs (default demo-out)")
     p.add_argument("--json", action="store_true", help="print one JSON document")
-    p.add_argument("--cpu-scale", type=cpu_scale, default=0.0, metavar="K", help=CPU_SCALE_HELP)
+    p.add_argument("--cpu-scale", type=cpu_scale, default=SIM_CPU_SCALE, metavar="K", help=SIM_CPU_SCALE_HELP)
     p.set_defaults(handler=_demo)
 
 

@@ -80,7 +80,7 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
     p.add_argument("--runlog", help="run log (JSON lines; default runs/<mode>-<time>.jsonl or $LOGS_DIRECTORY)")
     p.add_argument("--real-time", action="store_true", help="sim configs: run on the wall clock")
     p.add_argument("--cpu-scale", type=cpu_scale, default=0.0, metavar="K",
-                   help=f"sim configs on the simulated clock: {CPU_SCALE_HELP}")
+                   help=f"sim configs on the simulated clock: {CPU_SCALE_HELP} (default 0: a run reproduces)")
     p.add_argument("--json", action="store_true", help="print one JSON document at the end")
     p.set_defaults(handler=_run)
 

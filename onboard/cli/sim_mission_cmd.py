@@ -5,7 +5,15 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from onboard.cli.args import CPU_SCALE_HELP, count, cpu_scale, output_dir, positive_metres, seed
+from onboard.cli.args import (
+    SIM_CPU_SCALE,
+    SIM_CPU_SCALE_HELP,
+    count,
+    cpu_scale,
+    output_dir,
+    positive_metres,
+    seed,
+)
 from onboard.cli.output import STDERR, emit_json, progress, table
 from onboard.extras import install_command
 from onboard.sim.mission import run_campaign, run_mission
@@ -23,7 +31,7 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     add_world_option(m)
     m.add_argument("--json", action="store_true", help="print one JSON document")
     m.add_argument("--out", metavar="DIR", help="keep the map, run logs and pictures in DIR")
-    m.add_argument("--cpu-scale", type=cpu_scale, default=0.0, metavar="K", help=CPU_SCALE_HELP)
+    m.add_argument("--cpu-scale", type=cpu_scale, default=SIM_CPU_SCALE, metavar="K", help=SIM_CPU_SCALE_HELP)
     m.set_defaults(handler=_mission)
     c = ssub.add_parser("campaign", help="N random missions: success rate, final errors, failures by reason")
     c.add_argument("--missions", type=count, default=50, help="number of missions (default 50)")
@@ -34,7 +42,7 @@ def register(ssub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg
     add_world_option(c, default="default")
     c.add_argument("--json", action="store_true", help="print one JSON document")
     c.add_argument("--out", metavar="DIR", help="keep each failed mission's map, run log and pictures in DIR")
-    c.add_argument("--cpu-scale", type=cpu_scale, default=0.0, metavar="K", help=CPU_SCALE_HELP)
+    c.add_argument("--cpu-scale", type=cpu_scale, default=SIM_CPU_SCALE, metavar="K", help=SIM_CPU_SCALE_HELP)
     c.set_defaults(handler=_campaign)
 
 

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from onboard.cli import main
+from onboard.cli import build_parser, main
 from onboard.cli.args import picture_path
 
 SEEDED = [["sim", "mission"], ["sim", "campaign"], ["sim", "servo"], ["sim", "device", "create2"], ["demo"],
@@ -94,3 +94,12 @@ def test_run_max_seconds_is_a_positive_duration_checked_before_anything_opens(
         main(["run", "--config", "no-such-config.yaml", "--mode", "map", f"--max-seconds={value}"])
     err = capsys.readouterr().err
     assert exc.value.code == 2 and "argument --max-seconds" in err and "no-such-config" not in err, err
+
+
+@pytest.mark.parametrize(("argv", "k"), [(["demo"], 1.0), (["sim", "mission"], 1.0), (["sim", "campaign"], 1.0),
+                                         (["run", "--config", "c.yaml", "--mode", "map"], 0.0),
+                                         (["sim", "campaign", "--cpu-scale", "0"], 0.0)], ids=str)
+def test_simulated_missions_charge_this_computers_compute_unless_told(argv: list[str], k: float) -> None:
+    """Issue 13: missions, campaigns and the demo charge perception's time (K = 1) by default;
+    K = 0 (free, reproducible) on request, and for `run`, whose sim runs reproduce by default."""
+    assert build_parser().parse_args(argv).cpu_scale == k
