@@ -6,7 +6,7 @@
 * distinctiveness: ``views`` random reference views, each with a nearby view (0.15 m and 8
   degrees away). Ratio-test matches are counted between every reference and every nearby view;
   pairs whose visible surfaces share no 20 cm cell are *different places* (ground truth from
-  :func:`onboard.sim.render.surface`). A distinctive world has many matches for the same place,
+  :func:`onboard.sim.groundtruth.visible_cells`). A distinctive world has many matches for the same place,
   few for different places, and recognises each nearby view's own reference by match count.
   The same pairs are then verified as the map does (essential matrix by RANSAC, the default
   ``vision`` settings): *false verifications* are different-place pairs that would pass.
@@ -28,8 +28,9 @@ from numpy.typing import NDArray
 
 from onboard.config import MountConfig
 from onboard.sim.camera_effects import expose, motion_blur, run_conditions, steady_gain
+from onboard.sim.groundtruth import visible_cells
 from onboard.sim.pose import CameraPose, camera_pose
-from onboard.sim.render import radiance, render, surface
+from onboard.sim.render import radiance, render
 from onboard.sim.textures import world_atlas
 from onboard.sim.world import World, make_world
 from onboard.vision.camera import CameraModel
@@ -39,8 +40,6 @@ from onboard.vision.pairs import pair_geometry
 
 #: robot footprint radius used for random poses, m
 ROBOT_RADIUS_M = 0.2
-#: size of the surface cells that decide whether two views see the same place, m
-CELL_M = 0.2
 #: a plausible webcam: slight optics blur and sensor noise (features and distinctiveness use it)
 WEBCAM_NOISE, WEBCAM_BLUR = 2.0, 0.7
 #: sideways motion blur of the lit worlds' webcam frames (px: a 0.3 rad/s turn at 1/40 s, fx 300)
@@ -94,7 +93,7 @@ def distinctiveness(world: World, camera: CameraModel, mount: MountConfig, views
         pose = camera_pose(x, y, th, mount)
         refs.append(extractor.extract(_webcam(world, camera, pose, rng)))
         nears.append(extractor.extract(_webcam(world, camera, camera_pose(*near, mount), rng)))
-        cells.append(_cells(world, camera, pose))
+        cells.append(visible_cells(world, camera, pose))
     matches = np.array([[len(match_ratio(n.descriptors, r.descriptors)[0]) for r in refs] for n in nears])
     params = RansacParams()
     verified = np.array([[_inliers(n, r, camera, params) for r in refs] for n in nears])  # 0 = failed
@@ -130,12 +129,6 @@ def _webcam(world: World, camera: CameraModel, pose: CameraPose, rng: np.random.
         return render(world, camera, pose, noise=WEBCAM_NOISE, blur=WEBCAM_BLUR, rng=rng)
     scene = motion_blur(radiance(world, camera, pose, lighting), camera, BENCH_SMEAR_PX, 0.0)
     return expose(scene, steady_gain(scene, effects), effects, rng)
-
-
-def _cells(world: World, camera: CameraModel, pose: CameraPose) -> set[tuple[int, int, int]]:
-    s = surface(world, camera, pose)
-    pts = s.points[::4, ::4][np.isfinite(s.distance[::4, ::4])]
-    return {tuple(c) for c in np.floor(pts / CELL_M).astype(int).tolist()}
 
 
 def _route_poses(world: World, mount: MountConfig, n: int) -> list[CameraPose]:

@@ -39,7 +39,7 @@ from onboard.errors import PlanningError
 from onboard.navigation import NavigationOutcome
 from onboard.perception_worker import CostMeter
 from onboard.sim.camera_effects import run_conditions, still_image
-from onboard.sim.groundtruth import WrongPlaces, mapping_wrong_links, navigation_wrong_places, pose_error
+from onboard.sim.groundtruth import Covisibility, WrongPlaces, mapping_wrong_links, navigation_wrong_places, pose_error
 from onboard.sim.pictures import write_mission_pictures
 from onboard.sim.pose import CameraPose
 from onboard.sim.result import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M, MissionResult, RunTiming
@@ -160,7 +160,7 @@ def map_world(world: World, kind: str, path: Path, *, seed: int, route_length_m:
     cfg = robot_config(kind)
     rig, poses, seconds = build_map(world, cfg, path, route, seed=seed, runlog=runlog, progress=progress,
                                     cpu_scale=cpu_scale)
-    wrong = mapping_wrong_links(_map_edges(path, cfg), poses)
+    wrong = mapping_wrong_links(_map_edges(path, cfg), poses, Covisibility(world), rig.camera_model)
     return BuiltMap(kind, path, route, poses, rig.camera_model, rig.trajectory, seconds, time.perf_counter() - t0,
                     world.name, wrong)
 
@@ -235,7 +235,8 @@ def navigate_mission(world: World, built: BuiltMap, navigator_kind: str, seed: i
     result.sim_seconds = built.sim_seconds + clock.now()
     result.final_position_error_m, result.final_heading_error_deg = pose_error(final_pose, goal_pose)
     result.navigation = nav
-    result.navigation_wrong = navigation_wrong_places(nav.accepted, rig.camera.poses, vertex_poses)
+    result.navigation_wrong = navigation_wrong_places(nav.accepted, rig.camera.poses, vertex_poses, Covisibility(world),
+                                                      rig.camera_model, built.camera)
     if nav.path:  # the goal image was localized at (or inserted as) the last vertex of the plan
         goal_at = nav.path[-1]
         result.navigation_wrong.check("goal", goal_at, goal_at, goal_pose, vertex_poses.get(goal_at))

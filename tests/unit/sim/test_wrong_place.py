@@ -1,4 +1,5 @@
-"""The wrong-place rule of issue 12: accepted more than 1 m or 45 degrees from the true camera."""
+"""The wrong-place rules of issue 12: a localization more than 1 m or 45 degrees from the true camera;
+an edge, skip or found between views that see different parts of the world."""
 
 from __future__ import annotations
 
@@ -7,11 +8,20 @@ import math
 import pytest
 
 from onboard.config import MountConfig
-from onboard.sim.groundtruth import is_wrong_place, mapping_wrong_links, navigation_wrong_places
+from onboard.sim.groundtruth import (
+    COVISIBLE_SHARE,
+    Covisibility,
+    is_wrong_place,
+    mapping_wrong_links,
+    navigation_wrong_places,
+)
 from onboard.sim.pose import CameraPose, camera_pose
+from onboard.sim.world import make_world
+from onboard.vision.camera import CameraModel
 
 LOW = MountConfig(height_m=0.3, tilt_deg=0.0)
 HIGH = MountConfig(height_m=0.55, tilt_deg=10.0)
+CAM = CameraModel(290.0, 290.0, 160.0, 120.0)
 
 
 def cam(x: float, y: float, heading_deg: float, mount: MountConfig = LOW, pan_deg: float = 0.0) -> CameraPose:
@@ -41,25 +51,50 @@ def test_headings_wrap_around() -> None:
     assert is_wrong_place(cam(2.0, 1.0, 179.0), cam(2.0, 1.0, 120.0))
 
 
-def test_navigation_acceptances_are_scored_against_each_frames_true_camera() -> None:
-    frames = {1: cam(0.0, 0.0, 0.0), 2: cam(3.0, 0.0, 0.0), 3: cam(3.0, 0.0, 90.0)}
-    vertices = {10: cam(0.3, 0.1, 10.0), 11: cam(3.2, 0.0, 0.0)}
+@pytest.fixture(scope="module")
+def covisibility() -> Covisibility:
+    return Covisibility(make_world("hard", 0))
+
+
+def test_views_down_one_corridor_are_covisible_far_apart(covisibility: Covisibility) -> None:
+    """The bottom corridor (y 0-1.8) seen looking east from x 2 and x 4.5: 2.5 m apart, one scene."""
+    share = covisibility.share(CAM, cam(2.0, 0.9, 0.0), CAM, cam(4.5, 0.9, 0.0))
+    assert share >= COVISIBLE_SHARE and is_wrong_place(cam(2.0, 0.9, 0.0), cam(4.5, 0.9, 0.0))
+    assert covisibility.share(CAM, cam(2.0, 0.9, 0.0), CAM, cam(2.0, 0.9, 0.0)) == 1.0
+    # the same spot looking the other way sees other walls
+    assert covisibility.share(CAM, cam(2.0, 0.9, 0.0), CAM, cam(2.0, 0.9, 180.0)) < COVISIBLE_SHARE
+
+
+def test_two_identical_fire_extinguishers_are_not_one_place(covisibility: Covisibility) -> None:
+    """The hard world's extinguishers at x 3.4 and 7.9 on the central block, each seen from 0.9 m."""
+    a, b = cam(3.4, 0.9, 90.0), cam(7.9, 0.9, 90.0)
+    assert covisibility.share(CAM, a, CAM, b) == 0.0
+    w = mapping_wrong_links([(0, 1)], {0: a, 1: b}, covisibility, CAM)
+    assert w.wrong == {"link": 1} and w.listed[0][5] == 0.0
+
+
+def test_navigation_acceptances_are_scored_by_what_each_claims(covisibility: Covisibility) -> None:
+    """localize: the 1 m / 45 deg rule; skip and found: the frame sees the vertex's scene."""
+    frames = {1: cam(2.0, 0.9, 0.0), 2: cam(2.0, 0.9, 0.0, HIGH), 3: cam(3.4, 0.9, 90.0),
+              4: cam(2.0, 0.9, 180.0)}
+    vertices = {10: cam(2.3, 1.0, 10.0), 11: cam(4.5, 0.9, 0.0), 12: cam(7.9, 0.9, 90.0)}
     accepted = [(1, 10, "localize"),  # right
-                (2, 10, "localize"),  # 2.7 m off: wrong
-                (2, 11, "skip"),  # right
-                (3, 11, "found"),  # right place, camera 90 degrees away: wrong
-                (4, 11, "found"),  # no ground truth for frame 4
-                (1, 12, "skip")]  # nor for vertex 12
-    w = navigation_wrong_places(accepted, frames, vertices)
-    assert (w.checked, w.unchecked, w.total) == (4, 2, 2)
-    assert w.wrong == {"localize": 1, "found": 1}
-    assert [x[:3] for x in w.listed] == [("localize", 2, 10), ("found", 3, 11)]
-    assert w.listed[0][3] == pytest.approx(2.7, abs=0.01)
-    assert w.worst_m == pytest.approx(2.7, abs=0.01) and w.worst_deg == pytest.approx(90.0)
-    assert w.summary()["wrong"] == 2
+                (1, 11, "localize"),  # 2.5 m off: wrong, though the views share the corridor
+                (2, 11, "skip"),  # the taller robot sees the vertex's corridor: right
+                (3, 12, "found"),  # the other extinguisher: wrong
+                (4, 11, "found"),  # facing away from the vertex's view: wrong
+                (5, 11, "found"),  # no ground truth for frame 5
+                (1, 13, "skip")]  # nor for vertex 13
+    w = navigation_wrong_places(accepted, frames, vertices, covisibility, CAM, CAM)
+    assert (w.checked, w.unchecked, w.total) == (5, 2, 3)
+    assert w.wrong == {"localize": 1, "found": 2}
+    assert [x[:3] for x in w.listed] == [("localize", 1, 11), ("found", 3, 12), ("found", 4, 11)]
+    assert w.listed[0][3] == pytest.approx(2.5, abs=0.01)
+    assert w.worst_m == pytest.approx(4.5, abs=0.01) and w.worst_deg == pytest.approx(180.0)
+    assert w.summary()["wrong"] == 3
 
 
-def test_mapping_links_between_far_keyframes_are_wrong() -> None:
-    keyframes = {0: cam(0.0, 0.0, 0.0), 1: cam(0.4, 0.0, 5.0), 2: cam(6.0, 0.0, 0.0), 3: cam(6.0, 0.0, 180.0)}
-    w = mapping_wrong_links([(0, 1), (1, 2), (2, 3), (0, 4)], keyframes)
+def test_mapping_links_are_wrong_when_the_keyframes_see_different_walls(covisibility: Covisibility) -> None:
+    keyframes = {0: cam(2.0, 0.9, 0.0), 1: cam(4.5, 0.9, 0.0), 2: cam(6.0, 4.6, 180.0), 3: cam(6.0, 4.6, 0.0)}
+    w = mapping_wrong_links([(0, 1), (1, 2), (2, 3), (0, 4)], keyframes, covisibility, CAM)
     assert (w.checked, w.unchecked, w.wrong) == (3, 1, {"link": 2})
