@@ -140,7 +140,16 @@ class KeyframeConfig:
 
     max_shared_features: int = spec(60, lo=0, hi=100000,
                                     doc="insert when inliers with the last vertex fall to this")
+    # issue 12: in the hard world a view 5 cm from its keyframe verifies only ~80-100 inliers (plain
+    # walls, blur, noise), so the absolute rule above inserted every frame (533 vertices ~6 cm apart)
+    shared_fraction: float = spec(0.7, lo=0.0, hi=1.0,
+                                  doc="also insert only when the inliers fall to this fraction of the best any "
+                                      "frame verified since the last insertion (sparse views); 0 = off")
     min_features: int = spec(20, lo=0, hi=100000, doc="frames with fewer features never become vertices")
+    # issue 12: on the hard world's plain walls most frames are noise that verifies against
+    # nothing, not even the frame before; each became an isolated vertex (74 of 181 in one loop)
+    confirm_new_places: bool = spec(True, doc="a frame that verifies against no vertex becomes one only when it "
+                                              "verifies against the frame before it (a real view, not noise)")
     require_link: bool = spec(False, doc="paper rule: only insert frames similar to the last inserted vertex")
     max_edge_candidates: int = spec(10, lo=1, hi=1000, doc="top-voted vertices verified for edges on insert")
 
@@ -160,6 +169,14 @@ class VisionConfig:
     # most 9 inliers (400 pairs, every degradation); 15 keeps a margin of 6 and links more keyframes
     min_inliers: int = spec(15, lo=8, hi=100000, doc="a localization or an edge needs this many")
     max_candidates: int = spec(3, lo=1, hi=100, doc="top-voted vertices verified by RANSAC")
+    # measured (issue 12): one poster (70-100 px) at an unmapped place verified 26-29 inliers
+    # spanning 1.5-3.3 %; 1.4 % of the hard world's true mapping localizations span less than 5 %
+    min_inlier_spread: float = spec(0.05, lo=0.0, hi=1.0,
+                                    doc="a localization or an edge needs its inliers to span this share of the "
+                                        "view (10-90 percentile box): a small patch is an object, not a place")
+    direct_candidates: int = spec(3, lo=0, hi=100,
+                                  doc="when none verifies, the best-voted this many are matched image to image "
+                                      "(ratio test on the vertex's own features) and verified; 0 = off")
     # measured (issue 12): no change on the real sets of bench recall; in bench perception's rendered
     # corridor it localized 39 of 60 held-out frames against 51 without, so it stays off
     pool_votes: bool = spec(False, doc="rank candidates by the votes of the vertex and its graph neighbours "

@@ -46,6 +46,8 @@ BoolArray = NDArray[np.bool_]
 
 #: minimal correspondences for a fundamental matrix by the eight-point algorithm (paper III-B)
 MIN_MATCHES = 8
+#: minimal samples (two matches each) tried by robust_rotation
+ROTATION_SAMPLES = 200
 #: |w| of a unit homogeneous epipole below this = at infinity (beyond ~10^6 focal lengths)
 INFINITY_EPS = 1e-6
 #: rounds of (Levenberg-Marquardt polish on the inliers, re-decide the inliers)
@@ -280,13 +282,37 @@ def rotation_residuals_px(R: FloatArray, xa: FloatArray, xb: FloatArray, focal: 
     return out
 
 
+def robust_rotation(xa: FloatArray, xb: FloatArray, focal: float, tol_px: float,
+                    samples: int = ROTATION_SAMPLES) -> FloatArray:
+    """The rotation through two matches (a minimal sample, seeded) that explains the most matches
+    within ``tol_px``: RANSAC for a pure rotation, when outliers pull a least-squares fit away."""
+    n = len(xa)
+    rng = np.random.default_rng(0)
+    i = rng.integers(0, n, samples)
+    j = (i + 1 + rng.integers(0, n - 1, samples)) % n
+    ra = np.column_stack((xa, np.ones(n)))
+    rb = np.column_stack((xb, np.ones(n)))
+    ra /= np.linalg.norm(ra, axis=1, keepdims=True)
+    rb /= np.linalg.norm(rb, axis=1, keepdims=True)
+    u, _, vt = np.linalg.svd(rb[i][:, :, None] * ra[i][:, None, :] + rb[j][:, :, None] * ra[j][:, None, :])
+    flip = np.ones((samples, 3))
+    flip[:, 2] = np.sign(np.linalg.det(u @ vt))
+    rots = (u * flip[:, None, :]) @ vt  # (samples, 3, 3), each R with rb ~ R ra on its two matches
+    moved = np.einsum("kij,nj->kni", rots, ra)
+    z = np.where(moved[..., 2] > 1e-9, moved[..., 2], np.nan)
+    err = np.linalg.norm(moved[..., :2] / z[..., None] - xb[None], axis=2) * focal
+    explained = np.sum(err <= tol_px, axis=1)  # NaN (behind the camera) never counts
+    return np.asarray(rots[int(np.argmax(explained))], dtype=np.float64)
+
+
 def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: RansacParams,
                          focal: float) -> TwoView:
     """Mark ``no_baseline`` when a pure rotation explains the matches as well as E does.
 
     Without translation E = [t]x R is undefined (any t fits), and so are the epipoles. The test
-    fits a rotation to E's epipolar inliers (or to all matches when E failed), refits on the points it
-    explains, and reports the median residual as ``parallax_px``.
+    fits a rotation to E's epipolar inliers (or to all matches when E failed; by
+    :func:`robust_rotation` when that fit explains too few), refits on the points it explains, and
+    reports the median residual as ``parallax_px``.
     """
     if tv.matrix is not None:  # E's epipolar inliers before cheirality, which a pure rotation defeats
         use = symmetric_epipolar_distance(tv.matrix, xa, xb, focal, focal) <= 2.0 * params.threshold_px**2
@@ -295,6 +321,9 @@ def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: Ra
     if use.sum() < 3:
         return tv
     R = fit_rotation(xa[use], xb[use])
+    tol = 2.0 * params.threshold_px
+    if (rotation_residuals_px(R, xa, xb, focal) <= tol).sum() < params.min_inliers <= len(xa):
+        R = robust_rotation(xa, xb, focal, tol)  # E's inliers missed it: a few outliers' least squares
     for _ in range(2):  # refit on what the rotation explains (robust to a few outliers)
         near = rotation_residuals_px(R, xa, xb, focal) <= 2.0 * params.threshold_px
         if near.sum() < 3:

@@ -5,7 +5,16 @@ every vertex its DB feature appears in. The best-voted vertices are verified by 
 matrix between the query's and the vertex's canonical zero-tilt coordinates (5-point RANSAC,
 :func:`~onboard.vision.geometry.estimate_essential`, thresholds in each camera's own pixels,
 so a camera with other intrinsics or tilt localizes in the same map). A vertex is accepted when
-the inliers reach ``vision.min_inliers``; the most inliers wins.
+the inliers reach ``vision.min_inliers`` and span ``vision.min_inlier_spread`` of the query's
+view (:func:`inlier_spread`): inliers on one small patch are evidence of an *object*, which a
+building repeats (doors, extinguishers, one poster at two places), not of a *place*. The most
+inliers wins.
+
+When no voted candidate verifies (the votes of a sparse place split between the DB entries and
+keyframes of one landmark, or the place rule's competitors veto its matches), the
+``direct_candidates`` best-voted vertices are matched image to image: the query's features
+against the vertex's own appearances by the ratio test, verified the same way (issue 12; the
+exhaustive reference of ``bench recall`` is this test against every frame).
 
 Verification runs in vote order and skips a candidate whose votes cannot beat the best accepted
 inlier count (inliers never exceed votes) or reach ``min_inliers``. With ``vision.pool_votes`` the
@@ -21,13 +30,14 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
+from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from onboard.vision.camera import CameraModel
 from onboard.vision.featuredb import FeatureDB, FeatureMatches, Votes
-from onboard.vision.features import Features
+from onboard.vision.features import Features, match_ratio
 from onboard.vision.geometry import RansacParams, TwoView, estimate_essential
 
 IntArray = NDArray[np.intp]
@@ -35,6 +45,19 @@ FloatArray = NDArray[np.float64]
 
 #: TwoView statuses that count as a verified match (no_baseline: same place, epipoles undefined)
 ACCEPTED = ("ok", "no_baseline")
+
+
+class VertexAppearances(Protocol):
+    """A vertex's own features: DB feature ids, descriptors, canonical coordinates."""
+
+    @property
+    def feature(self) -> IntArray: ...
+
+    @property
+    def descriptors(self) -> NDArray[np.uint8]: ...
+
+    @property
+    def canonical(self) -> FloatArray: ...
 
 
 @dataclass(frozen=True)
@@ -74,6 +97,8 @@ class Verification:
     feature: IntArray  # DB feature ids
     vertex_xy: FloatArray  # canonical coordinates of the vertex's appearances
     min_inliers: int
+    spread: float = 1.0  # inlier_spread of the inliers in the query
+    min_spread: float = 0.0
 
     @property
     def inliers(self) -> int:
@@ -85,7 +110,8 @@ class Verification:
 
     @property
     def accepted(self) -> bool:
-        return self.two_view.status in ACCEPTED and self.inliers >= self.min_inliers
+        return (self.two_view.status in ACCEPTED and self.inliers >= self.min_inliers
+                and self.spread >= self.min_spread)
 
 
 @dataclass(frozen=True)
@@ -101,7 +127,7 @@ class LocalizeResult:
     """Where a frame is in the map, or why not; and what the mapping step did with it.
 
     ``status``: ``ok`` or the reason localization failed (``no_features``, ``empty_map``,
-    ``too_few_matches``, ``votes_split``, ``ransac_failed``). ``vertex`` is the robot's place:
+    ``too_few_matches``, ``votes_split``, ``ransac_failed``, ``object_only``). ``vertex`` is the robot's place:
     the accepted vertex, or the vertex just inserted (``inserted``; paper IV-B: "the added vertex
     is then returned as robot's current location"), else None. ``verified_vertex`` is the
     existing vertex the pairs and ``two_view`` (E, epipoles, R, t) refer to: the controller's
@@ -153,12 +179,18 @@ class Localizer:
     """Majority voting over a :class:`FeatureDB` and RANSAC verification of the candidates."""
 
     def __init__(self, db: FeatureDB, focal_of: Callable[[int], float], params: RansacParams,
-                 max_candidates: int = 3, pool_votes: bool = False) -> None:
+                 max_candidates: int = 3, pool_votes: bool = False, *,
+                 appearances_of: Callable[[int], VertexAppearances] | None = None, direct_candidates: int = 0,
+                 ratio: float = 0.8, min_spread: float = 0.0) -> None:
         self.db = db
         self.focal_of = focal_of
         self.params = params
         self.max_candidates = max_candidates
         self.pool_votes = pool_votes
+        self.appearances_of = appearances_of
+        self.direct_candidates = direct_candidates if appearances_of is not None else 0
+        self.ratio = ratio
+        self.min_spread = min_spread
 
     def evidence(self, query: Query, n_vertices: int) -> Evidence:
         matches = self.db.match(query.features.descriptors)
@@ -180,9 +212,23 @@ class Localizer:
         focal_b = self.focal_of(vertex)
         tv = estimate_essential(xa, xb, self.params, ev.query.focal, focal_b, refine=False)
         # no_baseline (the same place seen again): estimate_essential counts the rotation's inliers
-        ver = Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb, self.params.min_inliers)
-        ev.verified[vertex] = ver
+        return self._verified(ev, Verification(vertex, len(sel), tv, qi, ev.matches.feature[m], xb,
+                                               self.params.min_inliers))
+
+    def _verified(self, ev: Evidence, ver: Verification) -> Verification:
+        ver = replace(ver, spread=inlier_spread(ev.query, ver.query_index, ver.inlier_mask), min_spread=self.min_spread)
+        ev.verified[ver.vertex] = ver
         return ver
+
+    def verify_direct(self, ev: Evidence, vertex: int) -> Verification:
+        """Match the query to ``vertex``'s own appearances (ratio test) and verify those pairs."""
+        assert self.appearances_of is not None
+        app = self.appearances_of(vertex)
+        qi, ai = match_ratio(ev.query.features.descriptors, app.descriptors, self.ratio)
+        xb = app.canonical[ai]
+        tv = estimate_essential(ev.query.canonical[qi], xb, self.params, ev.query.focal, self.focal_of(vertex),
+                                refine=False)
+        return self._verified(ev, Verification(vertex, len(qi), tv, qi, app.feature[ai], xb, self.params.min_inliers))
 
     def verify_candidates(self, ev: Evidence, limit: int, exhaustive: bool = False) -> None:
         """Verify the first ``limit`` vertices of the order that have >= min_inliers votes.
@@ -206,6 +252,9 @@ class Localizer:
             return LocalizeResult("empty_map", None, n_features=n), None
         ev = self.evidence(query, n_vertices)
         self.verify_candidates(ev, self.max_candidates)
+        if ev.best() is None:
+            for v in ev.order[:self.direct_candidates]:
+                self.verify_direct(ev, int(v))
         res = result_from(ev, self.params.min_inliers)
         if refine and res.ok and res.two_view is not None and res.two_view.status == "ok":
             assert res.verified_vertex is not None
@@ -214,6 +263,24 @@ class Localizer:
             if tv.status == "ok":
                 res = replace(res, two_view=tv, inliers=tv.inliers, inlier_mask=tv.inlier_mask)
         return res, ev
+
+
+def inlier_spread(query: Query, index: IntArray, mask: NDArray[np.bool_]) -> float:
+    """The share of the query's view the inliers span: the 10-90 percentile box of their canonical
+    coordinates over the image's (a poster's patch, not the place around it, gives a few per cent)."""
+    xy = query.canonical[index[mask]] if len(mask) == len(index) else np.zeros((0, 2))
+    if len(xy) < 2:
+        return 0.0
+    (x0, x1), (y0, y1) = np.percentile(xy[:, 0], [10, 90]), np.percentile(xy[:, 1], [10, 90])
+    cam = query.camera
+    return float((x1 - x0) * (y1 - y0) / ((cam.width / cam.fx) * (cam.height / cam.fy)))
+
+
+def views_agree(a: Query, b: Query, params: RansacParams, ratio: float) -> bool:
+    """Two frames verify each other directly (ratio-test matches, E by RANSAC, >= min_inliers)."""
+    ia, ib = match_ratio(a.features.descriptors, b.features.descriptors, ratio)
+    tv = estimate_essential(a.canonical[ia], b.canonical[ib], params, a.focal, b.focal, refine=False)
+    return tv.status in ACCEPTED and tv.inliers >= params.min_inliers
 
 
 def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
@@ -228,6 +295,8 @@ def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, in
     if best is None:
         if len(ev.matches) < min_inliers:
             status = "too_few_matches"
+        elif any(v.two_view.status in ACCEPTED and v.inliers >= min_inliers for v in ev.verified.values()):
+            status = "object_only"  # verified, but on a patch too small to tell the place (min_spread)
         elif top_votes < min_inliers:
             status = "votes_split"
         else:

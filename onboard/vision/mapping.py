@@ -8,7 +8,14 @@ global localization are this one procedure; :meth:`Mapper.localize` is its read-
 
 Keyframe policy (paper IV-B, ``vision.keyframe``): a frame becomes a vertex only when no vertex,
 the last inserted one included, shares more than ``max_shared_features`` verified matches
-(inliers) with it, and it has at least ``min_features`` features. With ``require_link`` it must
+(inliers) with it, and it has at least ``min_features`` features. The "preset number of features
+in common" is also relative to the view: the frame's inliers must have fallen to
+``shared_fraction`` of the most inliers any frame verified since the last insertion (the tracked
+overlap, as a keyframe tracker's rule), so a sparse place whose views never share 100 inliers does
+not become a vertex at every frame. A frame that verifies against no vertex starts a new place
+only when it verifies against the frame before it (``confirm_new_places``): a blank wall's noise
+features repeat in no other frame, and without the check every such frame became an isolated
+vertex that splits later votes. With ``require_link`` it must
 also be similar (>= ``min_inliers``) to the last inserted vertex, the paper's literal rule;
 without it a frame similar to nothing starts a new part of the map (a new place, or a kidnap).
 Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers.
@@ -19,6 +26,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import logging
+import threading
 import time
 from collections import OrderedDict
 from dataclasses import dataclass
@@ -36,7 +44,7 @@ from onboard.vision.featuredb import FeatureDB
 from onboard.vision.features import FeatureExtractor, Features
 from onboard.vision.geometry import RansacParams
 from onboard.vision.graph import AppearanceGraph
-from onboard.vision.localize import Evidence, Localizer, LocalizeResult, Query, result_from
+from onboard.vision.localize import Evidence, Localizer, LocalizeResult, Query, result_from, views_agree
 from onboard.vision.mapstore import Appearances, MapStore, VertexRecord
 
 log = logging.getLogger(__name__)
@@ -101,10 +109,17 @@ class Mapper:
         self.vertices: list[VertexRecord] = []
         self._focal: list[float] = []
         self.localizer = Localizer(self.db, self._focal.__getitem__, self.params, self.vision.max_candidates,
-                                   self.vision.pool_votes)
+                                   self.vision.pool_votes, appearances_of=self.features_of,
+                                   direct_candidates=self.vision.direct_candidates, ratio=self.vision.ratio,
+                                   min_spread=self.vision.min_inlier_spread)
         self.last_inserted: int | None = None
+        #: the most inliers a frame verified since the last insertion (the keyframe's tracked overlap)
+        self.tracked_peak = 0
+        #: the frame process() saw last (a new place must verify against it)
+        self.previous: Query | None = None
         self._extractor: FeatureExtractor | None = None
         self._cache: OrderedDict[int, VertexFeatures] = OrderedDict()
+        self._cache_lock = threading.Lock()
         self._load()
 
     @classmethod
@@ -216,13 +231,18 @@ class Mapper:
         """
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
+        previous, self.previous = self.previous, q
         if res.status == "no_features" or len(q) < self.vision.keyframe.min_features:
             return res
         if ev is None:  # empty map: the first keyframe
             return self._insert(q, source, None, _picture(frame, image), res.status)
         kf = self.vision.keyframe
-        if res.inliers > kf.max_shared_features:
+        self.tracked_peak = max(self.tracked_peak, res.inliers)
+        if res.inliers > self._max_shared():
             return res  # a vertex already shows this view
+        if not res.ok and kf.confirm_new_places and (
+                previous is None or not views_agree(q, previous, self.params, self.vision.ratio)):
+            return res  # verifies against nothing, not even the frame before: noise, not a place
         last = self.last_inserted
         if kf.require_link and last is not None:
             if ev.votes_for(last) < self.params.min_inliers:
@@ -233,6 +253,13 @@ class Mapper:
             if link.inliers > kf.max_shared_features:
                 return result_from(ev, self.params.min_inliers)
         return self._insert(q, source, ev, _picture(frame, image), res.status)
+
+    def _max_shared(self) -> float:
+        """The inliers above which a frame adds nothing: ``max_shared_features``, or less when
+        the keyframe's best tracked view shared few (``shared_fraction`` of ``tracked_peak``)."""
+        kf = self.vision.keyframe
+        relative = kf.shared_fraction * self.tracked_peak
+        return min(kf.max_shared_features, relative) if relative > 0 else kf.max_shared_features
 
     def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
                robot: str | None = None, thumbnail: bytes | None = None, *,
@@ -290,6 +317,7 @@ class Mapper:
         for v, w in edges:
             self._add_edge(vid, v, w)
         self.last_inserted = vid
+        self.tracked_peak = 0
         if ev is None:
             return LocalizeResult(status, vid, inserted=True, n_features=n)
         return result_from(ev, self.params.min_inliers, vertex=vid, inserted=True, edges=tuple(edges))
@@ -298,17 +326,18 @@ class Mapper:
 
     def features_of(self, vertex: int) -> VertexFeatures:
         """The appearances of ``vertex``: descriptors and canonical coordinates (+ pixels, scale...)."""
-        if vertex in self._cache:
-            self._cache.move_to_end(vertex)
-            return self._cache[vertex]
-        rec = self.vertex(vertex)
-        apps, desc = self.store.vertex_appearances(rec)
-        vf = VertexFeatures(rec.id, rec.source, rec.robot, rec.camera, apps.feature, desc, apps.canonical,
-                            apps.pixel, apps.scale, apps.orientation)
-        self._cache[vertex] = vf
-        if len(self._cache) > FEATURES_CACHE:
-            self._cache.popitem(last=False)
-        return vf
+        with self._cache_lock:  # localization (the perception thread) reads them too
+            if vertex in self._cache:
+                self._cache.move_to_end(vertex)
+                return self._cache[vertex]
+            rec = self.vertex(vertex)
+            apps, desc = self.store.vertex_appearances(rec)
+            vf = VertexFeatures(rec.id, rec.source, rec.robot, rec.camera, apps.feature, desc, apps.canonical,
+                                apps.pixel, apps.scale, apps.orientation)
+            self._cache[vertex] = vf
+            if len(self._cache) > FEATURES_CACHE:
+                self._cache.popitem(last=False)
+            return vf
 
     def view_of(self, vertex: int) -> Query:
         """The view a vertex was taken with, as a query: its stored features, canonical

@@ -27,7 +27,7 @@ CLI = [sys.executable, "-c", "import sys; from onboard.cli import main; sys.exit
 CONFIG = """\
 robot: {name: crop-bot}
 camera: {fx: 300.0, fy: 300.0, cx: 160.0, cy: 120.0, width: 320, height: 240}
-vision: {keyframe: {max_shared_features: 250}}
+vision: {keyframe: {max_shared_features: 250, shared_fraction: 0.0}}  # the absolute rule: counts known
 """
 
 

@@ -120,8 +120,9 @@ def test_require_link_drops_frames_unrelated_to_the_last_vertex(make_mapper: Map
     strict = make_mapper("strict.map", vision={"keyframe": {"require_link": True}})
     for m in (loose, strict):
         m.process(world.view(0.0, CAM, rng).features, "z=0")
-        far = m.process(world.view(40.0, CAM, rng).features, "z=40")  # a kidnap: nothing in common
-        assert far.status != "ok"
+        for _ in range(2):  # a kidnap: nothing in common; the second view confirms the new place
+            far = m.process(world.view(40.0, CAM, rng).features, "z=40")
+            assert far.status != "ok"
     assert loose.n_vertices == 2 and loose.graph.components() == 2  # a new part of the map
     assert strict.n_vertices == 1
 
@@ -145,8 +146,9 @@ def test_localize_never_writes(make_mapper: MapperFactory, world: CorridorWorld,
     with Mapper(MapStore.open(tmp_path / "ro.map", readonly=True), CAM) as ro:
         res = ro.localize(world.view(1.0, CAM, np.random.default_rng(6)).features)
         assert res.ok
+        ro.process(world.view(30.0, CAM, np.random.default_rng(7)).features, "z=30")  # a new place's first view
         with pytest.raises(MapFileError, match="read-only"):
-            ro.process(world.view(30.0, CAM, np.random.default_rng(7)).features, "z=30")
+            ro.process(world.view(30.0, CAM, np.random.default_rng(8)).features, "z=30")
         assert ro.n_vertices == 3
     assert (tmp_path / "ro.map").read_bytes() == before
 
