@@ -120,15 +120,16 @@ def knn2(query: NDArray[np.uint8], train: NDArray[np.uint8],
     t = train.astype(np.float32)
     tsq = squared_norms(train) if train_sq is None else train_sq
     d2 = tsq[None, :] - 2.0 * (q @ t.T)  # + |q|^2 added below, only to the two kept columns
-    k = min(2, len(t))
-    part = np.argpartition(d2, k - 1, axis=1)[:, :k] if len(t) > k else np.tile(np.arange(k), (nq, 1))
-    rows = np.arange(nq)[:, None]
-    vals = d2[rows, part]
-    order = np.argsort(vals, axis=1)
-    part = part[rows, order]
-    vals = vals[rows, order] + np.einsum("ij,ij->i", q, q)[:, None]
-    index[:, :k] = part
-    dist2[:, :k] = np.maximum(vals, 0.0)
+    rows = np.arange(nq)
+    qsq = np.einsum("ij,ij->i", q, q)
+    # the nearest, then the nearest of the rest: two linear scans (a partition of each row, or a
+    # sort, costs ~25x more at 700 x 700 and was a tenth of a navigation tick)
+    first = np.argmin(d2, axis=1)
+    index[:, 0], dist2[:, 0] = first, np.maximum(d2[rows, first] + qsq, 0.0)
+    if len(t) > 1:
+        d2[rows, first] = np.inf
+        second = np.argmin(d2, axis=1)
+        index[:, 1], dist2[:, 1] = second, np.maximum(d2[rows, second] + qsq, 0.0)
     return index, dist2
 
 

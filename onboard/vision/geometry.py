@@ -365,13 +365,37 @@ def sampson_residuals(E: FloatArray, xa: FloatArray, xb: FloatArray) -> FloatArr
 
     ``E`` may be a stack (K, 3, 3); the result is then (K, N).
     """
-    ha = np.column_stack((xa, np.ones(len(xa))))
-    hb = np.column_stack((xb, np.ones(len(xb))))
+    return _sampson(E, _homogeneous(xa), _homogeneous(xb))
+
+
+def _homogeneous(x: FloatArray) -> FloatArray:
+    """Rows (x, y, 1) of the points ``x`` (N, 2)."""
+    h = np.ones((len(x), 3))
+    h[:, :2] = x
+    return h
+
+
+def _sampson(E: FloatArray, ha: FloatArray, hb: FloatArray) -> FloatArray:
+    """:func:`sampson_residuals` on homogeneous points (made once by a caller that evaluates many E)."""
     ex = ha @ np.swapaxes(E, -1, -2)  # rows: E x_a
     etx = hb @ E  # rows: E^T x_b
     den = ex[..., 0] ** 2 + ex[..., 1] ** 2 + etx[..., 0] ** 2 + etx[..., 1] ** 2
     num = (ex * hb).sum(axis=-1)
     return np.asarray(num / np.sqrt(np.maximum(den, 1e-300)), dtype=np.float64)
+
+
+#: the forward-difference step of refine_pose's Jacobian, and the rotations of its three
+#: rotation-vector probes (the two translation probes do not rotate: Rodrigues(0) = I)
+_PROBE_STEP = 1e-7
+_PROBE_ROTATIONS = np.stack([cv2.Rodrigues(np.eye(3)[k] * _PROBE_STEP)[0] for k in range(3)])
+
+
+def _tangent_basis(t: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Two unit vectors spanning the tangent plane of the unit sphere at ``t``."""
+    helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    b1 = skew(t) @ helper
+    b1 /= np.linalg.norm(b1)
+    return b1, skew(t) @ b1
 
 
 def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, focal: float,
@@ -381,32 +405,42 @@ def refine_pose(R: FloatArray, t: FloatArray, xa: FloatArray, xb: FloatArray, fo
     RANSAC's minimal-sample model fits 5 points exactly and the others only roughly; polishing
     on all inliers is what brings the epipoles to sub-pixel accuracy (measured in the tests).
     R is updated by a rotation vector, t on its unit sphere by a 2-D tangent step; the Jacobian
-    is taken by forward differences, all five columns in one stacked evaluation.
+    is taken by forward differences, all five columns in one stacked evaluation (the probes'
+    rotations and the tangent basis are computed once, not per column).
     """
     t = t / np.linalg.norm(t)
-    h = 1e-7
+    h = _PROBE_STEP
+    ha, hb = _homogeneous(xa), _homogeneous(xb)
 
-    def update(R: FloatArray, t: FloatArray, p: FloatArray) -> tuple[FloatArray, FloatArray]:
-        helper = np.array([1.0, 0.0, 0.0]) if abs(t[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        b1 = skew(t) @ helper
-        b1 /= np.linalg.norm(b1)
-        b2 = skew(t) @ b1
+    def update(R: FloatArray, t: FloatArray, p: FloatArray, b1: FloatArray,
+               b2: FloatArray) -> tuple[FloatArray, FloatArray]:
         tn = t + p[3] * b1 + p[4] * b2
         return cv2.Rodrigues(p[:3])[0] @ R, tn / np.linalg.norm(tn)
 
-    def essentials(R: FloatArray, t: FloatArray, steps: FloatArray) -> FloatArray:
-        return np.stack([skew(tk) @ Rk for Rk, tk in (update(R, t, p) for p in steps)])
+    def essentials(R: FloatArray, t: FloatArray, b1: FloatArray, b2: FloatArray) -> FloatArray:
+        """E at each of the five probes: R turned by a small rotation vector, or t moved along
+        one tangent direction (b1, b2: the tangent basis at t)."""
+        st = skew(t / np.linalg.norm(t))
+        out = np.empty((5, 3, 3))
+        out[:3] = st @ (_PROBE_ROTATIONS @ R)
+        for k, b in ((3, b1), (4, b2)):
+            tn = t + h * b
+            out[k] = skew(tn / np.linalg.norm(tn)) @ R
+        return out
 
-    r = sampson_residuals(skew(t) @ R, xa, xb) * focal
+    r = _sampson(skew(t) @ R, ha, hb) * focal
     cost, lam = float(r @ r), 1e-3
-    probes = np.eye(5) * h
     for _ in range(iterations):
-        J = ((sampson_residuals(essentials(R, t, probes), xa, xb) * focal - r) / h).T
+        b1, b2 = _tangent_basis(t)
+        J = ((_sampson(essentials(R, t, b1, b2), ha, hb) * focal - r) / h).T
         A, g = J.T @ J, J.T @ r
+        damping = np.diag(A) + 1e-12
         while lam < 1e6:
-            dp = np.asarray(-np.linalg.solve(A + lam * np.diag(np.diag(A) + 1e-12), g), dtype=np.float64)
-            Rn, tn = update(R, t, dp)
-            rn = sampson_residuals(skew(tn) @ Rn, xa, xb) * focal
+            M = A.copy()
+            M[np.diag_indices(5)] += lam * damping
+            dp = np.asarray(-np.linalg.solve(M, g), dtype=np.float64)
+            Rn, tn = update(R, t, dp, b1, b2)
+            rn = _sampson(skew(tn) @ Rn, ha, hb) * focal
             if float(rn @ rn) < cost:
                 R, t, r, cost, lam = Rn, tn, rn, float(rn @ rn), max(lam / 10.0, 1e-9)
                 break
