@@ -137,9 +137,9 @@ class TeamLink:
         self._joined = threading.Event()
         #: what the robot is doing, for the others' ``team status`` (e.g. mapping, settled)
         self.phase = "mapping"
-        self._archive = Archive(map_path, meta, robot)
         self.session = open_session(zenoh_config(cfg))
         self._block = import_zenoh().CongestionControl.BLOCK
+        self._archive = Archive(map_path, meta, robot)
         try:
             prefix = f"onboard/{self.team}"
             self._subscriber = self.session.declare_subscriber(f"{prefix}/*/vertex/*", self._on_sample)
