@@ -139,7 +139,11 @@ class TeamLink:
         self.phase = "mapping"
         self.session = open_session(zenoh_config(cfg))
         self._block = import_zenoh().CongestionControl.BLOCK
-        self._archive = Archive(map_path, meta, robot)
+        try:
+            self._archive = Archive(map_path, meta, robot)
+        except BaseException:
+            self.session.close()
+            raise
         try:
             prefix = f"onboard/{self.team}"
             self._subscriber = self.session.declare_subscriber(f"{prefix}/*/vertex/*", self._on_sample)
