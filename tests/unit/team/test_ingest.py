@@ -38,6 +38,16 @@ def _map_a(path: Path, world: CorridorWorld) -> None:
             assert m.insert(world.view(z, m.camera, rng).features, f"a@{z:g}").inserted
 
 
+def _sender_config(port: int) -> object:
+    """A plain Zenoh session that connects to the robot's loopback port only (no listener, no scouting)."""
+    conf = zenoh.Config()
+    conf.insert_json5("mode", '"peer"')
+    conf.insert_json5("listen/endpoints", "[]")
+    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
+    conf.insert_json5("scouting/multicast/enabled", "false")
+    return conf
+
+
 def _wait_subscribed(sender: object, team: str) -> None:
     """Until the sender's session knows the robot's subscriber (a put before that goes nowhere)."""
     publisher = sender.declare_publisher(vertex_key(team, "create1", 0))  # type: ignore[attr-defined]
@@ -72,11 +82,7 @@ def test_keyframes_twice_late_and_out_of_order_change_nothing(tmp_path: Path, wo
     cfg = config_from_dict({"robot": {"name": "p3at"}, "camera": {"fx": 250.0, "fy": 252.0, "cx": 165.0, "cy": 118.0},
                             "team": {"enabled": True, "name": team, "robot": "p3at1",
                                      "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600}})
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf = _sender_config(port)
     block = zenoh.CongestionControl.BLOCK
     with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
         link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
@@ -124,11 +130,7 @@ def test_a_flood_is_dropped_beyond_the_queue_counted_and_inserted_a_few_a_job(tm
     cfg = config_from_dict({"robot": {"name": "p3at"}, "team": {
         "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600,
         "queue": 2}})
-    conf = zenoh.Config()
-    conf.insert_json5("mode", '"peer"')
-    conf.insert_json5("listen/endpoints", "[]")
-    conf.insert_json5("connect/endpoints", json.dumps([f"tcp/127.0.0.1:{port}"]))
-    conf.insert_json5("scouting/multicast/enabled", "false")
+    conf = _sender_config(port)
     with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
         link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
         try:
