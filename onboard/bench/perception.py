@@ -5,6 +5,12 @@ pixels); the map is built from every other frame through the robot's own localiz
 the frames in between are the queries. One core (cv2 and BLAS threads limited by the caller's
 environment; set OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 for a strict one-core figure).
 Target (DESIGN.md section 6): >= 60 Hz for SIFT + localization.
+
+Each stage is timed twice: wall time (``*_ms``: what a quiet machine's core gives) and this
+thread's CPU time (``*_cpu_ms``, ``time.thread_time``: what the step costs whatever else runs
+on the machine; on a shared machine the wall times are inflated by waiting for a core, the CPU
+times much less). ``bare_sift_cpu_ms`` is OpenCV's SIFT with its default settings on the same
+frames, on one thread: the floor any setting of ours starts from.
 """
 
 from __future__ import annotations
@@ -58,17 +64,24 @@ def run(cfg: Config, *, target_features: int = 10_000, queries: int = 100, seed:
                 break
         build_s = time.perf_counter() - t0
         held_out = frames[1::2][:queries]
-        sift_ms, loc_ms, ok = [], [], 0
+        sift_ms, loc_ms, sift_cpu, loc_cpu, bare_cpu, ok = [], [], [], [], [], 0
+        bare = cv2.SIFT_create()
         for img in held_out:
-            t1 = time.perf_counter()
+            c0 = time.thread_time()
+            bare.detectAndCompute(img, None)
+            bare_cpu.append(1000 * (time.thread_time() - c0))
+            t1, c1 = time.perf_counter(), time.thread_time()
             q = Query.from_features(extractor.extract(img), camera)
-            t2 = time.perf_counter()
+            t2, c2 = time.perf_counter(), time.thread_time()
             res = mapper.localize(q)
-            t3 = time.perf_counter()
+            t3, c3 = time.perf_counter(), time.thread_time()
             sift_ms.append(1000 * (t2 - t1))
             loc_ms.append(1000 * (t3 - t2))
+            sift_cpu.append(1000 * (c2 - c1))
+            loc_cpu.append(1000 * (c3 - c2))
             ok += int(res.ok)
         step_ms = np.array(sift_ms) + np.array(loc_ms)
+        step_cpu = np.array(sift_cpu) + np.array(loc_cpu)
         return {
             "map": {"vertices": mapper.n_vertices, "features": mapper.n_features, "frames_used": used,
                     "build_seconds": round(build_s, 3)},
@@ -76,6 +89,9 @@ def run(cfg: Config, *, target_features: int = 10_000, queries: int = 100, seed:
             "localized_share": round(ok / max(1, len(held_out)), 3),
             "sift_ms": _pct(sift_ms), "localize_ms": _pct(loc_ms), "step_ms": _pct(list(step_ms)),
             "step_hz": round(1000.0 / float(np.median(step_ms)), 1),
+            "sift_cpu_ms": _pct(sift_cpu), "localize_cpu_ms": _pct(loc_cpu), "step_cpu_ms": _pct(list(step_cpu)),
+            "step_cpu_hz": round(1000.0 / float(np.median(step_cpu)), 1),
+            "bare_sift_cpu_ms": _pct(bare_cpu),
             "target_hz": 60,
         }
 
