@@ -10,14 +10,15 @@ Keyframe policy (paper IV-B, ``vision.keyframe``): a frame becomes a vertex only
 the last inserted one included, shares more than ``max_shared_features`` verified matches
 (inliers) with it, and it has at least ``min_features`` features. The "preset number of features
 in common" is also relative to the view: the frame's inliers must have fallen to
-``shared_fraction`` of the most inliers any frame verified since the last insertion (the tracked
-overlap, as a keyframe tracker's rule), so a sparse place whose views never share 100 inliers does
-not become a vertex at every frame. A frame that verifies against no vertex starts a new place
-only when it verifies against the frame before it (``confirm_new_places``): a blank wall's noise
-features repeat in no other frame, and without the check every such frame became an isolated
-vertex that splits later votes. With ``require_link`` it must
-also be similar (>= ``min_inliers``) to the last inserted vertex, the paper's literal rule;
-without it a frame similar to nothing starts a new part of the map (a new place, or a kidnap).
+``shared_fraction`` of the most inliers an earlier frame verified since the last insertion (the
+tracked overlap, as a keyframe tracker's rule; for the first frame after an insertion, the
+keyframe before's), so a sparse place whose views never share 100 inliers does not become a
+vertex at every frame. A frame that verifies against no vertex starts a new place only when it
+verifies against the frame before it (``confirm_new_places``): a blank wall's noise features
+repeat in no other frame, and without the check every such frame became an isolated vertex
+that splits later votes. With ``require_link`` it must also be similar (>= ``min_inliers``) to
+the last inserted vertex, the paper's literal rule; without it a frame similar to nothing
+starts a new part of the map (a new place, or a kidnap).
 Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers.
 """
 
@@ -113,8 +114,10 @@ class Mapper:
                                    direct_candidates=self.vision.direct_candidates, ratio=self.vision.ratio,
                                    min_spread=self.vision.min_inlier_spread)
         self.last_inserted: int | None = None
-        #: the most inliers a frame verified since the last insertion (the keyframe's tracked overlap)
+        #: the most inliers a frame verified since the last insertion (the keyframe's tracked overlap),
+        #: and that of the keyframe before (the reference until a frame has been tracked)
         self.tracked_peak = 0
+        self.previous_peak = 0
         #: the frame process() saw last (a new place must verify against it)
         self.previous: Query | None = None
         self._extractor: FeatureExtractor | None = None
@@ -237,8 +240,9 @@ class Mapper:
         if ev is None:  # empty map: the first keyframe
             return self._insert(q, source, None, _picture(frame, image), res.status)
         kf = self.vision.keyframe
+        max_shared = self._max_shared()
         self.tracked_peak = max(self.tracked_peak, res.inliers)
-        if res.inliers > self._max_shared():
+        if res.inliers > max_shared:
             return res  # a vertex already shows this view
         if not res.ok and kf.confirm_new_places and (
                 previous is None or not views_agree(q, previous, self.params, self.vision.ratio)):
@@ -255,10 +259,11 @@ class Mapper:
         return self._insert(q, source, ev, _picture(frame, image), res.status)
 
     def _max_shared(self) -> float:
-        """The inliers above which a frame adds nothing: ``max_shared_features``, or less when
-        the keyframe's best tracked view shared few (``shared_fraction`` of ``tracked_peak``)."""
+        """The inliers above which a frame adds nothing: ``max_shared_features``, or less when the
+        views tracked so far shared few: ``shared_fraction`` of ``tracked_peak`` (of
+        ``previous_peak`` for the first frame after an insertion, which has no reference yet)."""
         kf = self.vision.keyframe
-        relative = kf.shared_fraction * self.tracked_peak
+        relative = kf.shared_fraction * (self.tracked_peak or self.previous_peak)
         return min(kf.max_shared_features, relative) if relative > 0 else kf.max_shared_features
 
     def insert(self, frame: Frame, source: str, camera: CameraModel | None = None,
@@ -317,7 +322,7 @@ class Mapper:
         for v, w in edges:
             self._add_edge(vid, v, w)
         self.last_inserted = vid
-        self.tracked_peak = 0
+        self.previous_peak, self.tracked_peak = self.tracked_peak or self.previous_peak, 0
         if ev is None:
             return LocalizeResult(status, vid, inserted=True, n_features=n)
         return result_from(ev, self.params.min_inliers, vertex=vid, inserted=True, edges=tuple(edges))

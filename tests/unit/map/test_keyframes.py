@@ -40,9 +40,10 @@ def noise_frame(seed: int) -> np.ndarray:
 
 def test_a_sparse_wall_is_one_keyframe_not_one_per_frame(tmp_path: Path) -> None:
     """Every view shares 30-50 inliers with the first (< max_shared_features 60): the absolute rule
-    inserts all twelve, the relative one none after the first (the overlap never halves)."""
+    inserts all twelve, the relative one none after the second (the first frame after the first
+    keyframe has no tracked overlap to compare with; the overlap never falls to 0.7 of it)."""
     with mapper_at(tmp_path / "rel.sqlite") as m:
-        assert drive_past(m) == [True] + [False] * 11
+        assert drive_past(m) == [True, True] + [False] * 10
         assert 0 < m.tracked_peak <= m.vision.keyframe.max_shared_features
     with mapper_at(tmp_path / "abs.sqlite", shared_fraction=0.0) as m:
         inserted = drive_past(m)
@@ -65,7 +66,7 @@ def test_noise_frames_never_become_vertices(tmp_path: Path) -> None:
         drive_past(m, 2)
         results = [m.process(noise_frame(s), f"noise {s}") for s in range(5)]
         assert all(len(r.query_index) == 0 or not r.ok for r in results)
-        assert [r.inserted for r in results] == [False] * 5 and m.n_vertices == 1
+        assert [r.inserted for r in results] == [False] * 5 and m.n_vertices == 2
     with mapper_at(tmp_path / "loose.sqlite", confirm_new_places=False) as m:
         drive_past(m, 2)
         assert [m.process(noise_frame(s), f"noise {s}").inserted for s in range(5)] == [True] * 5
@@ -78,6 +79,6 @@ def test_a_new_place_becomes_a_vertex_at_its_second_view(tmp_path: Path, seed: i
         drive_past(m, 2)
         elsewhere = wall(100 + seed, 40, 40.0)
         first = m.process(view(elsewhere, seed=60), "there 1")
-        assert not first.ok and not first.inserted and m.n_vertices == 1
+        assert not first.ok and not first.inserted and m.n_vertices == 2
         second = m.process(view(elsewhere, 4, 2, seed=61), "there 2")
-        assert second.inserted and m.n_vertices == 2 and m.graph.components() == 2
+        assert second.inserted and m.n_vertices == 3 and m.graph.components() == 2
