@@ -16,12 +16,9 @@ keyframe before's), so a sparse place whose views never share 100 inliers does n
 vertex at every frame. A frame that verifies against no vertex starts a new place only when it
 verifies against the frame before it (``confirm_new_places``): a blank wall's noise features
 repeat in no other frame, and without the check every such frame became an isolated vertex
-that splits later votes. When the frame before was localized, it becomes a vertex too (joined to
-the map), and a new vertex is always verified image to image against the keyframe before, so a
-stretch the DB's votes lose (a corner turned fast, a dim wall) stays one part of the graph.
-With ``require_link`` it must also be similar (>= ``min_inliers``) to the last inserted vertex,
-the paper's literal rule; without it a frame similar to nothing starts a new part of the map
-(a new place, or a kidnap).
+that splits later votes. With ``require_link`` it must also be similar (>= ``min_inliers``) to
+the last inserted vertex, the paper's literal rule; without it a frame similar to nothing
+starts a new part of the map (a new place, or a kidnap).
 Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers.
 """
 
@@ -122,7 +119,7 @@ class Mapper:
         self.tracked_peak = 0
         self.previous_peak = 0
         #: the frame process() saw last (a new place must verify against it)
-        self.previous: SeenFrame | None = None
+        self.previous: Query | None = None
         self._extractor: FeatureExtractor | None = None
         self._cache: OrderedDict[int, VertexFeatures] = OrderedDict()
         self._cache_lock = threading.Lock()
@@ -237,7 +234,7 @@ class Mapper:
         """
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
-        previous, self.previous = self.previous, SeenFrame(q, source, _picture(frame, image), res.ok)
+        previous, self.previous = self.previous, q
         if res.status == "no_features" or len(q) < self.vision.keyframe.min_features:
             return res
         if ev is None:  # empty map: the first keyframe
@@ -247,14 +244,9 @@ class Mapper:
         self.tracked_peak = max(self.tracked_peak, res.inliers)
         if res.inliers > max_shared:
             return res  # a vertex already shows this view
-        if not res.ok and kf.confirm_new_places:
-            if previous is None or not views_agree(q, previous.query, self.params, self.vision.ratio):
-                return res  # verifies against nothing, not even the frame before: noise, not a place
-            if previous.placed:  # the frame before is on the map: its vertex joins the new place to it
-                before = self.localizer.localize(previous.query, self.n_vertices)[1]
-                self._insert(previous.query, previous.source, before, previous.picture, "ok")
-                res, ev = self.localizer.localize(q, self.n_vertices)
-                assert ev is not None  # q has features and the map a vertex
+        if not res.ok and kf.confirm_new_places and (
+                previous is None or not views_agree(q, previous, self.params, self.vision.ratio)):
+            return res  # verifies against nothing, not even the frame before: noise, not a place
         last = self.last_inserted
         if kf.require_link and last is not None:
             if ev.votes_for(last) < self.params.min_inliers:
@@ -309,10 +301,6 @@ class Mapper:
         edges: list[tuple[int, int]] = []
         if ev is not None:
             self.localizer.verify_candidates(ev, self.vision.keyframe.max_edge_candidates, exhaustive=True)
-            last = self.last_inserted
-            if last is not None and self.localizer.direct_candidates and not (
-                    last in ev.verified and ev.verified[last].accepted):
-                self.localizer.verify_direct(ev, last)  # the keyframe before, image to image
             edges = sorted(((v.vertex, v.inliers) for v in ev.verified.values() if v.accepted),
                            key=lambda e: -e[1])
         new_mask = np.ones(n, bool)
@@ -363,17 +351,6 @@ class Mapper:
         features = Features(vf.pixel.astype(np.float32), vf.scale.astype(np.float32),
                             vf.orientation.astype(np.float32), vf.descriptors)
         return Query(features, vf.canonical, vf.camera)
-
-
-@dataclass(frozen=True)
-class SeenFrame:
-    """A frame :meth:`Mapper.process` saw: its features, source and image, and whether it was
-    localized without becoming a vertex (``placed``)."""
-
-    query: Query
-    source: str
-    picture: NDArray[np.uint8] | None
-    placed: bool
 
 
 def _picture(frame: Frame, image: NDArray[np.uint8] | None) -> NDArray[np.uint8] | None:

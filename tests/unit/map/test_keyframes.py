@@ -82,19 +82,3 @@ def test_a_new_place_becomes_a_vertex_at_its_second_view(tmp_path: Path, seed: i
         assert not first.ok and not first.inserted and m.n_vertices == 2
         second = m.process(view(elsewhere, 4, 2, seed=61), "there 2")
         assert second.inserted and m.n_vertices == 3 and m.graph.components() == 2
-
-
-@pytest.mark.parametrize("step", [250, 280, 300])
-def test_a_new_place_hangs_on_the_frame_before_it(tmp_path: Path, step: int) -> None:
-    """The robot turns past the mapped part of a wall in one frame: the new view verifies against
-    no vertex but against the frame before, which was localized. That frame becomes a vertex
-    (joined to the map) and the new place is joined to it: the map stays one part."""
-    scene = wall(7, 100, 40.0, w=1280)
-    with mapper_at(tmp_path / "m.sqlite") as m:
-        shots = [m.process(view(scene, -x, 0, seed=10 + k)[:, :320].copy(), f"frame {k}")
-                 for k, x in enumerate((0, 3, 100, step))]
-        assert [s.inserted for s in shots] == [True, True, False, True]
-        assert shots[2].ok  # localized, so not a vertex then
-        bridge = m.vertex(2)
-        assert bridge.source == "frame 2" and shots[3].vertex == 3
-        assert 2 in dict(shots[3].edges) and m.graph.components() == 1
