@@ -236,8 +236,6 @@ def _run(cfg: Config, robot: Robot, mode: _Mode, name: str, settings: LoopSettin
         writer = RunLogWriter(settings.runlog_path, RunHeader.create(cfg, mode=name, simulated=settings.simulated))
         if mapper is not None:
             writer.write_map(MapRecord(str(mapper.store.path), mapper.n_vertices, keyframe_poses(mapper)))
-    # the camera's start-up (a webcam's first grab, the sim's grabber thread) before the first tick, not in it
-    robot.camera.latest()
     loop = Loop.from_config(cfg.control, clock=settings.clock, emergency_stop=robot.emergency_stop,
                             max_seconds=settings.max_seconds, runlog=writer, notifier=settings.notifier,
                             status=mode.status, on_status=settings.on_status)

@@ -142,8 +142,10 @@ class KeyframeConfig:
     max_shared_features: int = spec(60, lo=0, hi=100000,
                                     doc="insert when inliers with the last vertex fall to this")
     # issue 12: in the hard world a view 5 cm from its keyframe verifies only ~80-100 inliers (plain
-    # walls, blur, noise), so the absolute rule above inserted every frame (533 vertices ~6 cm apart)
-    shared_fraction: float = spec(0.7, lo=0.0, hi=1.0,
+    # walls, blur, noise), so the absolute rule above inserted every frame (533 vertices ~6 cm apart);
+    # 0.7 cut 8 m of it from 153 vertices to 23, but on the real TUM frames (tests/integration/map/
+    # test_map_real.py) it left keyframes without an edge (5 vertices, 2 edges), so it is off by default
+    shared_fraction: float = spec(0.0, lo=0.0, hi=1.0,
                                   doc="also insert only when the inliers fall to this fraction of the best any "
                                       "frame verified since the last insertion (sparse views); 0 = off")
     min_features: int = spec(20, lo=0, hi=100000, doc="frames with fewer features never become vertices")

@@ -356,11 +356,12 @@ def test_a_stall_while_driving_backs_away_and_replans_to_the_goal(corridor: Corr
 def test_a_goal_photo_the_map_lacks_is_inserted_with_its_thumbnail(corridor: Corridor, tmp_path: Path) -> None:
     """Paper IV-C: a goal image that does not localize becomes a vertex linked to the places it
     verifies against, and (like every vertex) stores a thumbnail of the photo for map draw and
-    the web view. Localization is made to verify no candidate (vision.max_candidates 0) so the
-    insertion's own exhaustive verification is what links it."""
+    the web view. Localization is made to verify no candidate (vision.max_candidates and
+    direct_candidates 0) so the insertion's own exhaustive verification is what links it."""
     map_path = tmp_path / "map.sqlite"
     shutil.copyfile(corridor.map_path, map_path)
-    cfg = dataclasses.replace(corridor.cfg, vision=dataclasses.replace(corridor.cfg.vision, max_candidates=0))
+    cfg = dataclasses.replace(corridor.cfg, vision=dataclasses.replace(corridor.cfg.vision, max_candidates=0,
+                                                                       direct_candidates=0))
     clock = SimClock()
     rig = SimRig("goal-thumbnail", cfg, corridor.world, clock, START, seed=1)
     try:

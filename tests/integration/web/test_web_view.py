@@ -104,18 +104,20 @@ def local_run(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Run]:
         run.stop()
 
 
-def _image_seq(driver: Any) -> int | None:
-    src = driver.execute_script("const i = document.getElementById('cam'); return i.complete && i.naturalWidth ? "
-                                "i.currentSrc : null;")
-    m = re.search(r"seq=(\d+)", src or "")
-    return int(m.group(1)) if m else None
+def _image(driver: Any) -> tuple[int, int] | None:
+    """(frame seq, natural width) of the camera image on the page, read in one script (the page
+    replaces the image's source at up to 10 Hz), or None while none has loaded."""
+    got = driver.execute_script("const i = document.getElementById('cam'); return i.complete && i.naturalWidth ? "
+                                "[i.currentSrc, i.naturalWidth] : null;")
+    m = re.search(r"seq=(\d+)", got[0]) if got else None
+    return (int(m.group(1)), int(got[1])) if m else None
 
 
 def test_the_page_shows_a_live_camera_image(local_run: Run, browser: Any) -> None:
     browser.get(local_run.url)
-    first = wait_for("a camera image", lambda: _image_seq(browser))
-    assert browser.execute_script("return document.getElementById('cam').naturalWidth") == 320
-    wait_for("a newer camera image", lambda: (_image_seq(browser) or 0) > first)
+    first, width = wait_for("a camera image", lambda: _image(browser))
+    assert width == 320
+    wait_for("a newer camera image", lambda: (_image(browser) or (0, 0))[0] > first)
     assert wait_for("teleop enabled", lambda: "teleop enabled" in browser.find_element("id", "access").text)
 
 

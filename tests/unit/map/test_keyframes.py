@@ -18,10 +18,14 @@ from onboard.config import config_from_dict
 from onboard.vision.mapping import Mapper
 from tests.unit.vision.walls import view, wall
 
+#: the relative rule as the hard world uses it (off by default: see KeyframeConfig.shared_fraction)
+RELATIVE = 0.7
+
 
 def mapper_at(path: Path, **keyframe: object) -> Mapper:
+    """A mapper with the relative keyframe rule on unless ``keyframe`` says otherwise."""
     cfg = config_from_dict({"robot": {"name": "r"}, "camera": {"fx": 290.0, "fy": 290.0, "cx": 160.0, "cy": 120.0},
-                            "vision": {"keyframe": keyframe}})
+                            "vision": {"keyframe": {"shared_fraction": RELATIVE, **keyframe}}})
     return Mapper.open(path, cfg, synchronous="OFF")
 
 
