@@ -55,8 +55,7 @@ class FeatureMarks:
         """The pairs of the verified vertex (none when no vertex was verified)."""
         if res.verified_vertex is None:
             return cls(view)
-        inliers = res.query_index[res.inlier_mask] if len(res.inlier_mask) == len(res.query_index) else _rows()
-        return cls(view, res.query_index, inliers)
+        return cls(view, res.query_index, res.query_index[res.inlier_mask])
 
     def xy(self, rows: IntArray) -> NDArray[np.float32]:
         """Pixel positions of ``rows`` of the view's features."""

@@ -160,9 +160,8 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
     elif len(two_view.inlier_mask) != len(xa):
         raise ValueError("observe: two_view was estimated on other matches than xa/xb")
     f = camera.fx
-    inliers = rows[two_view.inlier_mask] if len(two_view.inlier_mask) == len(rows) else rows[:0]
     base = dict(t=t, phi=phi, fx=f, matches=two_view.matches, inliers=two_view.inliers, status=two_view.status,
-                inlier_index=inliers)
+                inlier_index=rows[two_view.inlier_mask])
     if two_view.status not in USABLE_STATUS:
         return ServoObservation(**base)  # type: ignore[arg-type]
     mask = _feature_set(two_view, xa, xb, params, f, focal_b or f)

@@ -133,6 +133,7 @@ class SimRig:
         #: scripted stalls (sim time windows, s): the wheels are held where they are and the motors
         #: report a stall, as against an obstacle the bumper does not reach
         self.scripted_stalls: list[tuple[float, float]] = []
+        self._stalled = False
         #: (time, true pose) after every advance: the ground-truth trajectory
         self.trajectory: list[tuple[float, Pose2D]] = [(self._t, start)]
         self.camera_model = CameraModel.from_config(cfg.camera)
@@ -176,7 +177,9 @@ class SimRig:
         if scripted:
             self.scripted_bumps.pop(0)
         stalled = any(start <= now < end for start, end in self.scripted_stalls)
-        self.sim.set_wheel_stall(left=stalled, right=stalled)
+        if stalled != self._stalled:  # only at a window's edges: a stall injected otherwise stays
+            self._stalled = stalled
+            self.sim.set_wheel_stall(left=stalled, right=stalled)
         if stalled:
             self.sim.true_pose = before
         if not self.world.is_free(after.x, after.y, self.radius):
