@@ -8,7 +8,9 @@ rate-limited (what waits beyond ``team.queue`` is dropped and counted by the lin
 again with the next catch-up). A keyframe goes in through the same duplicate-aware path as
 ``map merge`` (:func:`onboard.vision.merge.insert_other`: localized against the map, matched
 features shared, verified edges made), in one transaction with its origin, so a keyframe that
-arrives twice, late or out of order changes nothing: its origin is already held. The
+arrives twice, late or out of order changes nothing: its origin is already held. A keyframe
+whose key (``onboard/<team>/<robot>/vertex/<id>``) names another origin than its contents is
+dropped as malformed: the key is what catch-up and the ids already held go by. The
 sender's own edges are added where both ends are in the map.
 """
 
@@ -47,18 +49,22 @@ class TeamIngest:
     def drain(self, limit: int) -> int:
         """Insert up to ``limit`` received keyframes; the number inserted."""
         inserted = 0
-        for data, arrived in self.link.take(limit):
-            inserted += self._ingest(data, arrived)
+        for data, arrived, named in self.link.take(limit):
+            inserted += self._ingest(data, arrived, named)
         return inserted
 
-    def _ingest(self, data: bytes, arrived: float) -> int:
+    def _ingest(self, data: bytes, arrived: float, named: tuple[str, int]) -> int:
+        """Insert one message; ``named``: the origin its key names (``<robot>/vertex/<id>``)."""
         try:
             kf = decode(data, self.link.max_bytes)
+            key = (kf.origin, kf.remote)
+            if key != named:  # a catch-up answer may come from any mate, but its key names the origin
+                raise TeamMessageError(f"key names {named[0]}/vertex/{named[1]}, "
+                                       f"the keyframe is {kf.origin}/vertex/{kf.remote}")
         except TeamMessageError as err:
             self.link.count("malformed")
             log.warning("team %s: a keyframe message dropped: %s", self.link.team, err)
             return 0
-        key = (kf.origin, kf.remote)
         if kf.origin == self.link.robot or key in self.local:
             self.link.count("duplicates")
             return 0

@@ -167,13 +167,14 @@ class TeamLink:
             self._outbox.append(vertex)
         self._wake.set()
 
-    def take(self, n: int) -> list[tuple[bytes, float]]:
-        """Up to ``n`` received messages and their arrival times (Unix time), oldest first."""
+    def take(self, n: int) -> list[tuple[bytes, float, tuple[str, int]]]:
+        """Up to ``n`` received messages, oldest first: bytes, arrival time (Unix time) and the
+        origin (robot, vertex id) their key names (id -1 when the key's id is not a number)."""
         with self._lock:
             out = [self._inbox.popleft() for _ in range(min(n, len(self._inbox)))]
             self._waiting_ids.clear()
             self._waiting_ids.update(origin for *_, origin in self._inbox)
-        return [(data, arrived) for data, arrived, _ in out]
+        return out
 
     def count(self, what: str, n: int = 1) -> None:
         with self._lock:

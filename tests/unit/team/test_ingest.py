@@ -151,3 +151,34 @@ def test_a_flood_is_dropped_beyond_the_queue_counted_and_inserted_a_few_a_job(tm
                                                                                          ("create1", 1)]
         finally:
             link.close()
+
+
+def test_a_keyframe_under_another_origins_key_is_dropped_as_malformed(tmp_path: Path, world: CorridorWorld) -> None:
+    """The key names the origin (catch-up and held ids go by it): a message whose contents name
+    another robot or vertex id is counted malformed and changes nothing; the right key inserts."""
+    a_path, b_path = tmp_path / "a.map", tmp_path / "b.map"
+    _map_a(a_path, world)
+    with MapStore.open(a_path) as store:
+        archive = Archive(a_path, store.meta, "create1")
+        message = archive.keyframe(2, archive.origins())
+        archive.close()
+    port, team = free_port(), f"key{uuid.uuid4().hex[:8]}"
+    cfg = config_from_dict({"robot": {"name": "p3at"}, "team": {
+        "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600}})
+    block = zenoh.CongestionControl.BLOCK
+    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
+        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
+        try:
+            ingest = TeamIngest(mapper, link, 4)
+            with zenoh.open(_sender_config(port)) as sender:
+                _wait_subscribed(sender, team)
+                sender.put(vertex_key(team, "mallory", 2), message, congestion_control=block)  # another robot
+                sender.put(vertex_key(team, "create1", 3), message, congestion_control=block)  # another id
+                _drain_until(ingest, 2, "both handled")
+                assert link.snapshot().malformed == 2 and mapper.n_vertices == 0 and mapper.store.origins() == {}
+                sender.put(vertex_key(team, "create1", 2), message, congestion_control=block)
+                _drain_until(ingest, 3, "the right key handled")
+            s = link.snapshot()
+            assert (s.inserted, s.malformed) == (1, 2) and mapper.store.origins() == {("create1", 2): 0}
+        finally:
+            link.close()
