@@ -65,7 +65,8 @@ Failure outcomes, both terminal with a stop command:
   failed) for ``control.lost_ticks`` consecutive ticks. Every unusable tick already stops the
   robot (at the base's deceleration limit, the pan holding the view): it never moves blindly.
   The caller sweeps the camera, then relocalizes.
-* TIMED_OUT: a stage lasted longer than ``control.stage_timeout_s``.
+* TIMED_OUT: a stage lasted longer than ``control.stage_timeout_s``, or stage 1 turned back and
+  forth between the ends of the goal's line ``MAX_END_FLIPS`` times (it would not settle).
 
 ``state.failed_in`` names the stage either happened in.
 """
@@ -85,6 +86,10 @@ from onboard.control.unicycle import STOP, Command, UnicycleParams, clamp, ramp,
 MAX_BEARING = math.radians(89.0)
 #: the side chosen in stage 1 changes only when the other needs this much less final pan
 SIDE_HYSTERESIS = math.radians(10.0)
+#: stage 1 gives up (TIMED_OUT) when its chosen end of the goal's line has flipped this often
+#: for one waypoint: a turn moves an offset camera, and near the goal that swings the line so
+#: much that the two ends trade places back and forth (a limit cycle; see _rotate_robot)
+MAX_END_FLIPS = 3
 #: speed of the dead-reckoned ADVANCE leg of stage 4
 ADVANCE_SPEED_M_S = 0.1
 #: the ADVANCE leg is complete within this distance (m)
@@ -198,6 +203,7 @@ class ServoState:
     realigning: bool = False  # back in stage 1 from stage 3
     hold_heading: bool = False  # stage 3 never realigns: the caller gave up on stage 1's line
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
+    end_flips: int = 0  # stage 1: how often line_end changed to the other end (for this waypoint)
     advance_m: float = 0.0  # stage 4 ADVANCE leg length
     travelled_m: float = 0.0  # dead-reckoned along the ADVANCE leg
     last_t: float | None = None
@@ -285,6 +291,16 @@ class FourStageServo:
             # the camera holds still: the goal's line, seen from its axis, is constant
             avg = st.filtered.add(math.atan(math.tan(obs.bearing - obs.phi)), a, math.pi / 2)
             end = self._choose_end(avg.mean, obs.full_yaw_error, st.line_end)
+            if not math.isnan(st.line_end) and abs(wrap_angle(end - st.line_end)) > math.pi / 2:
+                # the other end: with the pan axis off the robot's centre a turn moves the camera,
+                # and a goal a few decimetres away then swings its line (0.45 m away and 0.15 m of
+                # offset: by 40 degrees in a 55 degree turn) until the other end needs less pan,
+                # and back: a limit cycle, so after a few flips stage 1 gives up (the caller
+                # passes an intermediate waypoint, or keeps the heading at the goal)
+                st = replace(st, end_flips=st.end_flips + 1)
+                if st.end_flips >= MAX_END_FLIPS:
+                    return STOP, self._fail(st, Stage.TIMED_OUT, f"stage 1 flipped between the ends of the "
+                                                                 f"goal's line {st.end_flips} times")[1]
             target = wrap_angle(end + obs.phi)
         else:  # the paper: the nearest zero of e_au, the camera turning with the robot
             avg = st.filtered.add(math.atan(math.tan(obs.bearing)), a, math.pi / 2)

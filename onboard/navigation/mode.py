@@ -21,7 +21,8 @@ observation is older than ``control.max_observation_age_s`` the servo's motion s
 "stale") until a fresh one comes. Everything slow runs in the job, never on the tick: SIFT,
 localization, choosing the place and planning the route (:mod:`~onboard.navigation.route`),
 and the observation of the waypoint after the current one that decides passing it (asked of
-the frame after a waypoint is reached or its servo timed out: :attr:`NavigationMode.check_next`).
+the frame after a waypoint is reached, its servo timed out or stage 3 lost its line:
+:attr:`NavigationMode.check_next`).
 Turning and backing off run on odometry alone, and the safety stops (bump, stall, cliff, the
 loop's watchdog and signals) never wait on perception; a bump or a stall backs the robot away
 and re-plans, the others end the run.
@@ -105,7 +106,8 @@ class NavigationMode:
         self.held = STOP
         self.stale = False
         #: following: whether the waypoint after the current one verifies from here is asked of the
-        #: next frame (after a waypoint was reached, or the servo timed out): passing is decided then
+        #: next frame (after a waypoint was reached, the servo timed out, or stage 3 went back to
+        #: stage 1 to realign): passing is decided then
         self.check_next = False
         self.sweep: Sweep | None = None
         self.waypoints: list[Target] = []
@@ -437,8 +439,13 @@ class NavigationMode:
                 return STOP, "skip", obs.matches
             if self.state.stage == Stage.TIMED_OUT:
                 return STOP, self._replan(f"{target.label} timed out"), obs.matches
+        before = self.state.stage
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
+        if before == Stage.TRANSLATE and self.state.stage == Stage.ROTATE_ROBOT and _can_pass(self.waypoints):
+            # stage 3 lost the waypoint's line, most often a few centimetres from it, where the line
+            # is noise and re-aligning to it cycles: pass it if the next one verifies (the next frame tells)
+            self.check_next = True
         # an intermediate waypoint only has to be passed close by: stage 3 within waypoint_err_pix_px
         # for settle_ticks frames that see it well (the goal gets err_pix_threshold_px and stage 4)
         near = (self.state.stage == Stage.TRANSLATE and abs(self.state.error) < self.control.waypoint_err_pix_px

@@ -56,6 +56,7 @@ class Corridor:
     camera: CameraModel
     map_path: Path
     goal_image: np.ndarray
+    goal_x: float
 
 
 @dataclass(frozen=True)
@@ -75,19 +76,19 @@ class Run:
         return k
 
 
-def build_corridor(path: Path) -> Corridor:
+def build_corridor(path: Path, keyframes_x: Sequence[float] = KEYFRAMES_X) -> Corridor:
     """The map: the Create's camera at each keyframe, inserted through the mapper (edges by matching)."""
     cfg = robot_config("create")
     world = default_world(0)
     camera = CameraModel.from_config(cfg.camera)
     extractor = FeatureExtractor(cfg.vision.sift)
-    images = [render(world, camera, camera_pose(x, CORRIDOR_Y, 0.0, cfg.camera.mount)) for x in KEYFRAMES_X]
+    images = [render(world, camera, camera_pose(x, CORRIDOR_Y, 0.0, cfg.camera.mount)) for x in keyframes_x]
     with Mapper.open(path, cfg) as mapper:
-        for x, image in zip(KEYFRAMES_X, images, strict=True):
+        for x, image in zip(keyframes_x, images, strict=True):
             res = mapper.insert(Query.from_features(extractor.extract(image), camera), f"x={x:g}")
             assert res.inserted
-        assert mapper.n_vertices == len(KEYFRAMES_X) and mapper.n_edges >= len(KEYFRAMES_X) - 1
-    return Corridor(world, cfg, camera, path, images[-1])
+        assert mapper.n_vertices == len(keyframes_x) and mapper.n_edges >= len(keyframes_x) - 1
+    return Corridor(world, cfg, camera, path, images[-1], keyframes_x[-1])
 
 
 @pytest.fixture(scope="module")
@@ -96,7 +97,8 @@ def corridor(tmp_path_factory: pytest.TempPathFactory) -> Corridor:
 
 
 def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float, float]] = (),
-             stalls: Sequence[tuple[float, float]] = (), cfg: Config | None = None, max_replans: int = 3) -> Run:
+             stalls: Sequence[tuple[float, float]] = (), cfg: Config | None = None, max_replans: int = 3,
+             start: Pose2D = START) -> Run:
     """One navigation run on a copy of the map; the camera covered in ``occlusions``, the wheels
     held and stalled in ``stalls`` (sim s windows)."""
     cfg = cfg or corridor.cfg
@@ -104,7 +106,7 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
     map_path = work / "map.sqlite"
     shutil.copyfile(corridor.map_path, map_path)
     clock = SimClock()
-    rig = SimRig(f"recovery-{work.name}", cfg, corridor.world, clock, START, seed=1)
+    rig = SimRig(f"recovery-{work.name}", cfg, corridor.world, clock, start, seed=1)
     rig.camera.occlusions = list(occlusions)
     rig.scripted_stalls = list(stalls)
     try:
@@ -118,17 +120,17 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
     return Run(result.navigation, read_runlog(result.runlog), rig.pose)
 
 
-def reached_the_goal(run: Run) -> None:
+def reached_the_goal(run: Run, corridor: Corridor) -> None:
     """Success, and the robot really is at the goal keyframe (ground truth, not its own account)."""
     assert run.outcome.success and run.outcome.reason == "reached the goal view", run.outcome
-    assert math.hypot(run.final_pose.x - KEYFRAMES_X[-1], run.final_pose.y - CORRIDOR_Y) < SUCCESS_POSITION_M
+    assert math.hypot(run.final_pose.x - corridor.goal_x, run.final_pose.y - CORRIDOR_Y) < SUCCESS_POSITION_M
 
 
 @pytest.fixture(scope="module")
 def reference(corridor: Corridor, tmp_path_factory: pytest.TempPathFactory) -> Run:
     """The clean run the faults are timed against: it reaches the goal through stages 1 to 4."""
     run = navigate(corridor, tmp_path_factory.mktemp("reference"))
-    reached_the_goal(run)
+    reached_the_goal(run, corridor)
     assert run.outcome.sweeps == 0 and run.outcome.replans == 0
     assert {"1", "2", "3", "4"} <= set(phases(run.log.ticks))
     return run
@@ -219,7 +221,7 @@ def test_view_lost_in_stage_1_the_sweep_visits_its_angles_in_order_and_finds_it(
     assert phases(ticks[f:])[:3] == ["1", "2", "3"]  # the servo starts over on the view found
     assert run.events == ["localized", "sweep", "found", "goal"]
     assert (run.outcome.sweeps, run.outcome.replans) == (1, 0)
-    reached_the_goal(run)
+    reached_the_goal(run, corridor)
 
 
 @pytest.fixture(scope="module")
@@ -275,7 +277,7 @@ def test_view_lost_in_stage_2_exhausted_sweep_relocalizes_and_replans_to_the_goa
     assert run.events[:4] == ["localized", "sweep", "replan", "localized"] and run.events[-1] == "goal"
     assert "found" not in run.events and "turn" not in run.events
     assert (run.outcome.sweeps, run.outcome.replans) == (1, 1)
-    reached_the_goal(run)
+    reached_the_goal(run, corridor)
 
 
 def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_starts_over(
@@ -293,7 +295,7 @@ def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_starts_over(
     assert phases(ticks[f:])[:4] == ["1", "2", "3", "4"] and phases(ticks)[-1] == "done"
     assert run.events == ["localized", "sweep", "found", "goal"]
     assert (run.outcome.sweeps, run.outcome.replans) == (1, 0)
-    reached_the_goal(run)
+    reached_the_goal(run, corridor)
 
 
 # --------------------------------------------------------------------------------------------
@@ -350,7 +352,7 @@ def test_a_stall_while_driving_backs_away_and_replans_to_the_goal(corridor: Corr
     assert ticks[k].record.x is not None and ticks[backed].record.x is not None
     assert ticks[k].record.x - ticks[backed].record.x >= NavigationMode.BACK_OFF_M - 0.02  # backed away
     assert (run.outcome.stalls, run.outcome.bumps, run.outcome.replans) == (1, 0, 1)
-    reached_the_goal(run)
+    reached_the_goal(run, corridor)
 
 
 def test_a_goal_photo_the_map_lacks_is_inserted_with_its_thumbnail(corridor: Corridor, tmp_path: Path) -> None:
@@ -376,3 +378,21 @@ def test_a_goal_photo_the_map_lacks_is_inserted_with_its_thumbnail(corridor: Cor
     assert thumb is not None
     image = cv2.imdecode(np.frombuffer(thumb, np.uint8), cv2.IMREAD_GRAYSCALE)
     assert image is not None and image.shape[1] > 0
+
+
+def test_stage3_losing_an_intermediate_waypoints_line_passes_it_when_the_next_verifies(tmp_path: Path) -> None:
+    """Stage 3 goes back to stage 1 when the waypoint leaves its heading line (cut to 2 px here, so
+    it happens within a second of driving); near a waypoint that line is noise and re-aligning to
+    it cycles, so the next frame asks whether the waypoint after verifies, and the robot passes on
+    at once ("skip" on the tick after the realign). Five keyframes 0.5 m apart, start at the first."""
+    corridor = build_corridor(tmp_path / "map.sqlite", (1.0, 1.5, 2.0, 2.5, 3.0))
+    cfg = dataclasses.replace(corridor.cfg, control=dataclasses.replace(corridor.cfg.control,
+                                                                        realign_threshold_px=2.0))
+    run = navigate(corridor, tmp_path / "run", cfg=cfg, start=Pose2D(1.0, 0.93, 0.08))
+    reached_the_goal(run, corridor)
+    ticks = run.log.ticks
+    realigns = [k for k in range(1, len(ticks)) if ticks[k - 1].record.stage == "3" and ticks[k].record.stage == "1"]
+    assert realigns, phases(ticks)
+    first = realigns[0]
+    assert [t.record.event for t in ticks[first + 1:first + 3]].count("skip") == 1, phases(ticks[first:first + 10])
+    assert run.outcome.skipped >= 2 and run.outcome.replans == 0

@@ -79,6 +79,30 @@ def test_stage1_picks_the_end_of_the_line_that_keeps_the_final_pan_small() -> No
     assert a[0] == b[0] and a[1].line_end == pytest.approx(b[1].line_end)
 
 
+def test_stage1_gives_up_when_its_end_of_the_line_keeps_flipping() -> None:
+    """Near the goal an offset camera's turn swings the goal's line until the other end needs less
+    pan, then back: after MAX_END_FLIPS flips for one waypoint stage 1 times out (the caller passes
+    an intermediate waypoint or keeps the heading), where it would otherwise cycle until
+    stage_timeout_s. An end kept, or flipped fewer times, goes on turning."""
+    s = servo()
+    state = s.initial_state()
+    flips = []
+    # goal 100 deg to the left: with the desired camera like ours the far end needs 80 deg of pan,
+    # with it 60 deg further left the near end needs 40: each frame trades the ends (by > hysteresis)
+    for k, yaw in enumerate((0.0, -60.0, 0.0, -60.0)):
+        cmd, state = s.step(obs(t=k * DT, bearing=math.radians(100.0), yaw_error=math.radians(yaw)), state)
+        flips.append(state.end_flips)
+        if k < 3:
+            assert state.stage == Stage.ROTATE_ROBOT
+    assert flips == [0, 1, 2, 3]
+    assert state.stage == Stage.TIMED_OUT and state.failed_in == Stage.ROTATE_ROBOT and cmd == STOP
+    assert "flipped between the ends" in state.reason
+    state = s.initial_state()
+    for k in range(10):  # the same goal, its end kept: no flip, still turning
+        cmd, state = s.step(obs(t=k * DT, bearing=math.radians(100.0)), state)
+    assert state.stage == Stage.ROTATE_ROBOT and state.end_flips == 0 and cmd.u2 < 0
+
+
 def test_a_stage_ends_after_settle_ticks_below_threshold_and_a_spike_restarts_the_count() -> None:
     s = servo()
     state = s.initial_state()
