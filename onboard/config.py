@@ -233,8 +233,14 @@ class MapConfig:
     db_rule: Literal["place", "paper"] = spec(
         "place", doc="feature match rule: ratio test vs a neighbour from another place, or the paper's 2-NN")
     hnsw_m: int = spec(12, lo=4, hi=64, doc="faiss HNSW links per node (memory vs recall)")
-    hnsw_ef_search: int = spec(48, lo=4, hi=4096, doc="faiss HNSW search breadth (recall vs latency)")
+    hnsw_ef_search: int = spec(
+        8, lo=4, hi=4096, doc="faiss HNSW search breadth (recall vs latency); 8 with the rescue below "
+                              "(measured at 1M: recall 0.998), about 48 without it (0.96)")
     hnsw_ef_construction: int = spec(100, lo=4, hi=4096, doc="faiss HNSW build breadth (recall vs insert cost)")
+    rescue_places: int = spec(
+        4, lo=0, hi=64, doc="HNSW only: features that fail the match rule are searched again exactly among the "
+                            "features of the frame's N most-matched places (0 = off)")
+    rescue_max_features: int = spec(8000, lo=1, hi=10**6, doc="at most this many features in that exact search")
 
 
 @dataclass(frozen=True)

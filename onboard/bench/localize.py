@@ -12,7 +12,8 @@ and query frames between them, half of them from a second camera with other intr
   advance. Retrieval only, for all three (the RANSAC check of the winner costs the same for
   each). The baselines are timed on fewer queries and scaled to 500 (``baseline_queries``).
 * ``scaling``: at 10k / 100k / 1M DB features (place rule, the default), localization latency
-  excluding SIFT (p50/p95), the match recall of the index vs exact search, memory per feature
+  excluding SIFT (p50/p95; wall, and the process's CPU time, which a busy machine inflates less;
+  the map's own index also with faiss on two threads), the match recall of the index vs exact search, memory per feature
   (index + appearance lists), the share of query frames localized at a correct vertex.
 * ``rules``: the paper's DB rule vs the place rule at the same DB sizes: share of query
   features that pass the ratio test, share of frames verified (also for low-texture views of
@@ -23,6 +24,7 @@ and query frames between them, half of them from a second camera with other intr
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from collections.abc import Callable
@@ -81,18 +83,24 @@ class _Run:
     insert_features: list[int] = field(default_factory=list)
 
 
-def run(settings: BenchSettings, progress: Progress) -> dict[str, Any]:
+def _faiss_threads(n: int) -> None:
+    """faiss's OpenMP threads (HNSW search parallelizes over a frame's query features)."""
     if faiss_available():
         import faiss  # type: ignore[import-not-found,import-untyped,unused-ignore]
 
-        faiss.omp_set_num_threads(1)  # one core, like the robot's perception step
+        faiss.omp_set_num_threads(n)
+
+
+def run(settings: BenchSettings, progress: Progress) -> dict[str, Any]:
+    _faiss_threads(1)  # one core, like the robot's perception step
     cv2.setNumThreads(1)
     pool, source = descriptor_pool(settings.descriptors, settings.seed)
     progress(f"descriptors: {len(pool)} from {source}")
     out: dict[str, Any] = {"fig5": [], "scaling": [], "rules": [], "ann_threshold": [], "build_42": {},
                            "setup": {"descriptors": source, "spacing_m": settings.spacing,
                                      "queries_per_checkpoint": settings.queries,
-                                     "index": "hnsw" if faiss_available() else "exact"}}
+                                     "index": "hnsw" if faiss_available() else "exact",
+                                     "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default")}}
     out["ann_threshold"] = ann_threshold(pool, settings, progress)
     out["build_42"] = build_42(pool, settings, progress)
     with tempfile.TemporaryDirectory(prefix="onboard-bench-") as tmp:
@@ -232,12 +240,13 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
     for kind, index in indexes:
         db.index = index
         try:
-            lat, search, passed, verified, accepted = [], [], [], 0, 0
+            lat, cpu, search, passed, verified, accepted = [], [], [], [], 0, 0
             timed = queries if kind != "exact" else queries[:EXACT_QUERIES]
             for q, zq in timed:
-                t = time.perf_counter()
+                t, c = time.perf_counter(), time.process_time()
                 res = mapper.localize(q)
                 lat.append(time.perf_counter() - t)
+                cpu.append(time.process_time() - c)
                 t = time.perf_counter()
                 db.match(q.features.descriptors)
                 search.append(time.perf_counter() - t)
@@ -248,11 +257,18 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
         finally:
             db.index = hnsw_index
         mem = db.nbytes - hnsw_index.nbytes + index.nbytes
+        sizes = [len(q) for q, _ in timed]
         row = {"features": n, "index": kind, "p50_ms": _ms(np.percentile(lat, 50)),
-               "p95_ms": _ms(np.percentile(lat, 95)), "recall": 1.0 if kind == "exact" else recall,
+               "p95_ms": _ms(np.percentile(lat, 95)), "cpu_p50_ms": _ms(np.percentile(cpu, 50)),
+               "cpu_p95_ms": _ms(np.percentile(cpu, 95)), "recall": 1.0 if kind == "exact" else recall,
                "bytes_per_feature": round(mem / n, 1), "verified_share": round(verified / len(timed), 3),
                "match_p50_ms": _ms(np.percentile(search, 50)), "precision": round(verified / max(1, accepted), 3),
-               "insert_ms_per_keyframe": round(ins_ms, 2), "vertices": mapper.n_vertices}
+               "insert_ms_per_keyframe": round(ins_ms, 2), "vertices": mapper.n_vertices,
+               "query_features_p50": float(np.median(sizes)),
+               "match_us_per_query_feature": round(1e6 * float(np.median(search)) / max(1.0, float(np.median(sizes))),
+                                                   2)}
+        if kind != "exact":
+            row.update(_two_threads(mapper, timed))
         if r.rule == "place":
             out["scaling"].append(row)
         progress(f"scaling {r.rule}: {row}")
@@ -269,6 +285,20 @@ def _evaluate(r: _Run, world: CorridorWorld, settings: BenchSettings, out: dict[
                 "features_per_keyframe": round(n / mapper.n_vertices, 1), "insert_ms_per_keyframe": round(ins_ms, 2)}
     out["rules"].append(rule_row)
     progress(f"rules: {rule_row}")
+
+
+def _two_threads(mapper: Mapper, queries: list[tuple[Query, float]]) -> dict[str, float]:
+    """Localization latency with faiss on two OpenMP threads (the bench's other numbers: one)."""
+    _faiss_threads(2)
+    try:
+        lat = []
+        for q, _ in queries:
+            t = time.perf_counter()
+            mapper.localize(q)
+            lat.append(time.perf_counter() - t)
+    finally:
+        _faiss_threads(1)
+    return {"p50_ms_2_threads": _ms(np.percentile(lat, 50)), "p95_ms_2_threads": _ms(np.percentile(lat, 95))}
 
 
 def _recall(r: _Run, queries: list[tuple[Query, float]]) -> float | None:

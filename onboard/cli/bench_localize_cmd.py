@@ -15,7 +15,8 @@ def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
                        description="Grows maps along a synthetic corridor (exact geometry, SIFT-like "
                                    "descriptors) through the real Mapper and measures localization. "
                                    "The full run reaches 1M features and takes several minutes; for "
-                                   "one-core numbers run with OMP_NUM_THREADS=1.")
+                                   "one-core numbers run with OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 (faiss "
+                                   "is also timed on two threads).")
     p.add_argument("--json", action="store_true", help="print one JSON document")
     p.add_argument("--plot", type=picture_path, metavar="OUT.png", help="write Fig. 5 and the scaling curves")
     p.add_argument("--max-features", type=int, default=1_000_000,
@@ -49,9 +50,10 @@ def _run(args: argparse.Namespace) -> int:
             round(r["image_precomputed_ms"] / max(r["majority_ms"], 1e-9), 1)) for r in f5],
           ["vertices", "features", "majority ms", "image rebuild ms", "image precomputed ms", "speed-up"])
     print()
-    table([(r["features"], r["index"], r["p50_ms"], r["p95_ms"], r["recall"], r["bytes_per_feature"],
-            r["verified_share"]) for r in doc["scaling"]],
-          ["features", "index", "p50 ms", "p95 ms", "recall", "bytes/feature", "verified"])
+    table([(r["features"], r["index"], r["p50_ms"], r["p95_ms"], r["cpu_p50_ms"], r.get("p50_ms_2_threads", ""),
+            r["recall"], r["bytes_per_feature"], r["verified_share"]) for r in doc["scaling"]],
+          ["features", "index", "p50 ms", "p95 ms", "CPU p50 ms", "p50 ms 2 threads", "recall", "bytes/feature",
+           "verified"])
     print()
     table([(r["rule"], r["features"], r["passing_share"], r["verified_share"], r["sparse_passing_share"],
             r["sparse_verified_share"], r["features_per_keyframe"]) for r in doc["rules"]],

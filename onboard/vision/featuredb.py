@@ -20,6 +20,16 @@ view, so duplicates no longer veto the match, the next view becomes an appearanc
 new entry, and the DB stays one entry per landmark. When all ``PLACE_K - 1`` others are from the
 same place, the K-th distance stands in for the competitor (a lower bound, so conservative).
 ``db_rule = "paper"`` is the paper's rule, kept for the benchmark that measures the difference.
+
+Place rescue (approximate index only). An HNSW search that loses its way returns a far
+neighbour, the query feature fails the rule, and the match is lost (at 1M features, 4 % of them
+at ``ef_search`` 48). Those features are searched again, exactly, among the features of the
+``map.rescue_places`` places the frame's matched features come from (their home vertices and
+the vertices joined to them by an edge, at most ``map.rescue_max_features`` features): the
+frame's own votes say where it is, a lost feature's true neighbour is almost always there, and
+an exact search over a few thousand features costs a few ms. The two neighbour lists are merged
+(distances are exact in both), so the result only moves toward exact search; the first search
+stays global on every frame, so a robot that is lost is found by it.
 """
 
 from __future__ import annotations
@@ -31,7 +41,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from onboard.config import MapConfig
-from onboard.vision.index import SearchIndex
+from onboard.vision.index import SearchIndex, merge_topk
 
 IntArray = NDArray[np.intp]
 
@@ -127,10 +137,36 @@ class FeatureDB:
             return FeatureMatches(np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0, np.float32))
         k = 2 if self.cfg.db_rule == "paper" else PLACE_K
         idx, d2 = self.index.search(q, k)
-        competitor = d2[:, 1] if self.cfg.db_rule == "paper" else self._place_competitor(idx, d2)
-        ok = (idx[:, 0] >= 0) & (d2[:, 0] < (self.ratio * self.ratio) * competitor)
+        ok = self._passes(idx, d2)
+        lost = np.flatnonzero(~ok)
+        if self.index.approximate and self.cfg.rescue_places and len(lost) and ok.any():
+            rows = self._place_features(idx[ok, 0])
+            li, ld = self.index.search_among(q[lost], rows, k)
+            idx[lost], d2[lost] = merge_topk(idx[lost], d2[lost], li, ld, k)
+            ok = self._passes(idx, d2)
         qi = np.flatnonzero(ok)
         return _one_to_one(qi, idx[qi, 0], d2[qi, 0])
+
+    def _passes(self, idx: IntArray, d2: NDArray[np.float32]) -> NDArray[np.bool_]:
+        competitor = d2[:, 1] if self.cfg.db_rule == "paper" else self._place_competitor(idx, d2)
+        return np.asarray((idx[:, 0] >= 0) & (d2[:, 0] < (self.ratio * self.ratio) * competitor))
+
+    def _place_features(self, matched: IntArray) -> IntArray:
+        """The features first seen at the ``rescue_places`` home vertices of most ``matched``
+        features and at the vertices joined to them, those places first, at most
+        ``rescue_max_features``."""
+        homes, count = np.unique(self.feat_home.view[matched], return_counts=True)
+        top = homes[np.argsort(-count, kind="stable")[: self.cfg.rescue_places]].astype(np.int64)
+        src = self._edge_keys // EDGE_KEY
+        lo, hi = np.searchsorted(src, top, "left"), np.searchsorted(src, top, "right")
+        near = np.concatenate([self._edge_keys[a:b] % EDGE_KEY for a, b in zip(lo, hi, strict=True)] or [top[:0]])
+        places = np.concatenate((top, np.setdiff1d(near, top))).astype(self.feat_home.view.dtype)
+        # ids grow with their home vertex (a vertex's new features get the next ids; were they not,
+        # the rescue would only find fewer): a place's features are one range of ids
+        home = self.feat_home.view
+        lo, hi = np.searchsorted(home, places, "left"), np.searchsorted(home, places, "right")
+        rows = np.concatenate([np.arange(a, b, dtype=np.intp) for a, b in zip(lo, hi, strict=True)])
+        return rows[: self.cfg.rescue_max_features]
 
     def _place_competitor(self, idx: IntArray, d2: NDArray[np.float32]) -> NDArray[np.float32]:
         """d^2 of the nearest neighbour (2..K) not from the first one's place; else the K-th."""

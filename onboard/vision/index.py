@@ -48,6 +48,8 @@ class Backend(Protocol):
 
     def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]: ...
 
+    def descriptors_of(self, rows: IntArray) -> NDArray[np.uint8]: ...
+
     @property
     def nbytes(self) -> int: ...
 
@@ -86,6 +88,9 @@ class ExactIndex:
     def descriptors(self) -> NDArray[np.uint8]:
         return self._f32[: self._n].astype(np.uint8)
 
+    def descriptors_of(self, rows: IntArray) -> NDArray[np.uint8]:
+        return self._f32[rows].astype(np.uint8)
+
     def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
         """Exact k nearest rows: ``(index, dist2)`` of shape (Q, k), ascending; -1/inf pad."""
         q = np.asarray(query, np.float32).reshape(-1, DIM)
@@ -101,14 +106,21 @@ class ExactIndex:
             part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if stop - start > kk else \
                 np.broadcast_to(np.arange(kk), (len(q), kk))
             vals = np.take_along_axis(d2, part, axis=1) + qsq
-            best_i, best_d = _merge_topk(best_i, best_d, part + start, vals.astype(np.float32), k)
+            best_i, best_d = merge_topk(best_i, best_d, part + start, vals.astype(np.float32), k)
         np.maximum(best_d, 0.0, out=best_d)
         return best_i, best_d
 
 
-def _merge_topk(ia: IntArray, da: DistArray, ib: IntArray, db: DistArray, k: int) -> tuple[IntArray, DistArray]:
+def merge_topk(ia: IntArray, da: DistArray, ib: IntArray, db: DistArray, k: int) -> tuple[IntArray, DistArray]:
+    """The k nearest of two neighbour lists per row (ascending; a row found by both counts once)."""
     i = np.concatenate((ia, ib), axis=1)
     d = np.concatenate((da, db), axis=1)
+    by_id = np.argsort(i, axis=1, kind="stable")
+    i, d = np.take_along_axis(i, by_id, axis=1), np.take_along_axis(d, by_id, axis=1)
+    repeat = np.zeros(i.shape, bool)
+    repeat[:, 1:] = (i[:, 1:] == i[:, :-1]) & (i[:, 1:] >= 0)
+    d = np.where(repeat, np.inf, d)
+    i = np.where(repeat, -1, i)
     order = np.argsort(d, axis=1, kind="stable")[:, :k]
     return np.take_along_axis(i, order, axis=1), np.take_along_axis(d, order, axis=1)
 
@@ -167,6 +179,12 @@ class HnswIndex:
         d = np.ascontiguousarray(np.asarray(descriptors, np.float32).reshape(-1, DIM))
         if len(d):
             self._index.add(d)
+
+    def descriptors_of(self, rows: IntArray) -> NDArray[np.uint8]:
+        """The stored codes of ``rows``: the uint8 descriptors themselves (8bit_direct is lossless)."""
+        codes = self._faiss.downcast_index(self._index.storage).codes
+        view = self._faiss.rev_swig_ptr(codes.data(), codes.size())  # no copy; valid until the next add
+        return np.asarray(view, np.uint8).reshape(-1, DIM)[rows]
 
     def serialize(self) -> bytes:
         return bytes(self._faiss.serialize_index(self._index))
@@ -292,9 +310,21 @@ class SearchIndex:
         log.info("search index: exact -> hnsw at %d features", len(hnsw))
         self._backend = hnsw
 
+    @property
+    def approximate(self) -> bool:
+        return self._backend.kind != "exact"
+
     def search(self, query: NDArray[np.uint8], k: int) -> tuple[IntArray, DistArray]:
         """k nearest DB features of each query row: ``(index, dist2)``, ascending, -1/inf pad."""
         return self._backend.search(query, k)
+
+    def search_among(self, query: NDArray[np.uint8], rows: IntArray, k: int) -> tuple[IntArray, DistArray]:
+        """Exact k nearest of each query row among the DB features ``rows`` (ids into the whole DB)."""
+        rows = np.asarray(rows, np.intp)
+        local = ExactIndex(max(1, len(rows)))
+        local.add(self._backend.descriptors_of(rows))
+        i, d = local.search(query, k)
+        return (np.where(i >= 0, rows[np.maximum(i, 0)], -1) if len(rows) else i), d
 
     @property
     def cache_params(self) -> str:
