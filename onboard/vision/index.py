@@ -106,7 +106,9 @@ class ExactIndex:
             part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if stop - start > kk else \
                 np.broadcast_to(np.arange(kk), (len(q), kk))
             vals = np.take_along_axis(d2, part, axis=1) + qsq
-            best_i, best_d = merge_topk(best_i, best_d, part + start, vals.astype(np.float32), k)
+            # the blocks are disjoint: nothing to de-duplicate
+            best_i, best_d = _nearest(np.concatenate((best_i, part + start), axis=1),
+                                      np.concatenate((best_d, vals.astype(np.float32)), axis=1), k)
         np.maximum(best_d, 0.0, out=best_d)
         return best_i, best_d
 
@@ -119,8 +121,11 @@ def merge_topk(ia: IntArray, da: DistArray, ib: IntArray, db: DistArray, k: int)
     i, d = np.take_along_axis(i, by_id, axis=1), np.take_along_axis(d, by_id, axis=1)
     repeat = np.zeros(i.shape, bool)
     repeat[:, 1:] = (i[:, 1:] == i[:, :-1]) & (i[:, 1:] >= 0)
-    d = np.where(repeat, np.inf, d)
-    i = np.where(repeat, -1, i)
+    return _nearest(np.where(repeat, -1, i), np.where(repeat, np.inf, d).astype(np.float32), k)
+
+
+def _nearest(i: IntArray, d: DistArray, k: int) -> tuple[IntArray, DistArray]:
+    """The k smallest distances of each row of ``d`` and their ids (ascending)."""
     order = np.argsort(d, axis=1, kind="stable")[:, :k]
     return np.take_along_axis(i, order, axis=1), np.take_along_axis(d, order, axis=1)
 

@@ -3,10 +3,13 @@ twice, late or out of order changes nothing; the sender's edges and origins are 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 import uuid
+from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -58,6 +61,25 @@ def _wait_subscribed(sender: object, team: str) -> None:
     publisher.undeclare()
 
 
+@contextlib.contextmanager
+def _receiver(path: Path, team: str, per_job: int, camera: dict[str, float] | None = None,
+              **team_keys: object) -> Iterator[tuple[Mapper, TeamLink, TeamIngest, Any]]:
+    """Robot p3at1's map at ``path`` on the team, its ingest, and a sender session connected to it
+    (the robot's subscriber already known to the sender)."""
+    port = free_port()
+    cfg = config_from_dict({"robot": {"name": "p3at"}, **({"camera": camera} if camera else {}), "team": {
+        "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600,
+        **team_keys}})
+    with Mapper.open(path, cfg, synchronous="OFF") as mapper:
+        link = TeamLink(cfg.team, "p3at1", path, mapper.store.meta)
+        try:
+            with zenoh.open(_sender_config(port)) as sender:
+                _wait_subscribed(sender, team)
+                yield mapper, link, TeamIngest(mapper, link, per_job), sender
+        finally:
+            link.close()
+
+
 def _drain_until(ingest: TeamIngest, done: int, what: str) -> None:
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline:
@@ -78,37 +100,27 @@ def test_keyframes_twice_late_and_out_of_order_change_nothing(tmp_path: Path, wo
         messages = {v: archive.keyframe(v, origins) for v in range(4)}
         a_edges = {(x, y) for x, y, _ in store.edges()}
         archive.close()
-    port, team = free_port(), f"ingest{uuid.uuid4().hex[:8]}"
-    cfg = config_from_dict({"robot": {"name": "p3at"}, "camera": {"fx": 250.0, "fy": 252.0, "cx": 165.0, "cy": 118.0},
-                            "team": {"enabled": True, "name": team, "robot": "p3at1",
-                                     "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600}})
-    conf = _sender_config(port)
+    team = f"ingest{uuid.uuid4().hex[:8]}"
     block = zenoh.CongestionControl.BLOCK
-    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
-        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
-        try:
-            ingest = TeamIngest(mapper, link, 2)
-            with zenoh.open(conf) as sender:
-                _wait_subscribed(sender, team)
-                order = [2, 0, 2, 3, 1, 0]  # out of order, twice, late
-                for v in order:
-                    sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
-                _drain_until(ingest, len(order), "all six handled")
-                counts = mapper.store.counts()
-                for v in order:  # everything once more: nothing changes
-                    sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
-                _drain_until(ingest, 2 * len(order), "the repeats handled")
-            s = link.snapshot()
-            assert (s.inserted, s.duplicates, s.malformed) == (4, 8, 0)
-            assert mapper.store.counts() == counts and mapper.n_vertices == 4
-            local = mapper.store.origins()
-            assert sorted(local) == [("create1", v) for v in range(4)]
-            b_edges = {(min(local[("create1", x)], local[("create1", y)]), max(local[("create1", x)],
-                        local[("create1", y)])) for x, y in a_edges}
-            assert b_edges <= {(x, y) for x, y, _ in mapper.store.edges()}  # A's edges, whatever the order
-            assert [mapper.vertex(local[("create1", v)]).source for v in range(4)] == ["a@0", "a@1", "a@2", "a@3"]
-        finally:
-            link.close()
+    with _receiver(b_path, team, 2, {"fx": 250.0, "fy": 252.0, "cx": 165.0, "cy": 118.0}) as (mapper, link, ingest,
+                                                                                             sender):
+        order = [2, 0, 2, 3, 1, 0]  # out of order, twice, late
+        for v in order:
+            sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
+        _drain_until(ingest, len(order), "all six handled")
+        counts = mapper.store.counts()
+        for v in order:  # everything once more: nothing changes
+            sender.put(vertex_key(team, "create1", v), messages[v], congestion_control=block)
+        _drain_until(ingest, 2 * len(order), "the repeats handled")
+        s = link.snapshot()
+        assert (s.inserted, s.duplicates, s.malformed) == (4, 8, 0)
+        assert mapper.store.counts() == counts and mapper.n_vertices == 4
+        local = mapper.store.origins()
+        assert sorted(local) == [("create1", v) for v in range(4)]
+        b_edges = {(min(local[("create1", x)], local[("create1", y)]), max(local[("create1", x)],
+                    local[("create1", y)])) for x, y in a_edges}
+        assert b_edges <= {(x, y) for x, y, _ in mapper.store.edges()}  # A's edges, whatever the order
+        assert [mapper.vertex(local[("create1", v)]).source for v in range(4)] == ["a@0", "a@1", "a@2", "a@3"]
 
 
 def test_a_team_config_listens_on_loopback_only_by_default() -> None:
@@ -126,31 +138,20 @@ def test_a_flood_is_dropped_beyond_the_queue_counted_and_inserted_a_few_a_job(tm
         origins = archive.origins()
         messages = [archive.keyframe(v, origins) for v in range(4)]
         archive.close()
-    port, team = free_port(), f"flood{uuid.uuid4().hex[:8]}"
-    cfg = config_from_dict({"robot": {"name": "p3at"}, "team": {
-        "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600,
-        "queue": 2}})
-    conf = _sender_config(port)
-    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
-        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
-        try:
-            ingest = TeamIngest(mapper, link, 1)
-            with zenoh.open(conf) as sender:
-                _wait_subscribed(sender, team)
-                for v, data in enumerate(messages):
-                    sender.put(vertex_key(team, "create1", v), data, congestion_control=zenoh.CongestionControl.BLOCK)
-                deadline = time.monotonic() + 20.0
-                while link.snapshot().received < 4:
-                    assert time.monotonic() < deadline, f"not all received: {link.snapshot().counts()}"
-                    time.sleep(0.02)
-            s = link.snapshot()
-            assert (s.received, s.queue_full) == (4, 2) and link.waiting == 2  # two wait, two were dropped
-            assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 1]  # one a job
-            assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 2]
-            assert ingest.drain(ingest.per_job) == 0 and sorted(mapper.store.origins()) == [("create1", 0),
-                                                                                         ("create1", 1)]
-        finally:
-            link.close()
+    team = f"flood{uuid.uuid4().hex[:8]}"
+    with _receiver(b_path, team, 1, queue=2) as (mapper, link, ingest, sender):
+        for v, data in enumerate(messages):
+            sender.put(vertex_key(team, "create1", v), data, congestion_control=zenoh.CongestionControl.BLOCK)
+        deadline = time.monotonic() + 20.0
+        while link.snapshot().received < 4:
+            assert time.monotonic() < deadline, f"not all received: {link.snapshot().counts()}"
+            time.sleep(0.02)
+        s = link.snapshot()
+        assert (s.received, s.queue_full) == (4, 2) and link.waiting == 2  # two wait, two were dropped
+        assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 1]  # one a job
+        assert [ingest.drain(ingest.per_job), mapper.n_vertices] == [1, 2]
+        assert ingest.drain(ingest.per_job) == 0 and sorted(mapper.store.origins()) == [("create1", 0),
+                                                                                     ("create1", 1)]
 
 
 def test_a_keyframe_under_another_origins_key_is_dropped_as_malformed(tmp_path: Path, world: CorridorWorld) -> None:
@@ -162,23 +163,14 @@ def test_a_keyframe_under_another_origins_key_is_dropped_as_malformed(tmp_path: 
         archive = Archive(a_path, store.meta, "create1")
         message = archive.keyframe(2, archive.origins())
         archive.close()
-    port, team = free_port(), f"key{uuid.uuid4().hex[:8]}"
-    cfg = config_from_dict({"robot": {"name": "p3at"}, "team": {
-        "enabled": True, "name": team, "robot": "p3at1", "listen": f"tcp/127.0.0.1:{port}", "catchup_s": 3600}})
+    team = f"key{uuid.uuid4().hex[:8]}"
     block = zenoh.CongestionControl.BLOCK
-    with Mapper.open(b_path, cfg, synchronous="OFF") as mapper:
-        link = TeamLink(cfg.team, "p3at1", b_path, mapper.store.meta)
-        try:
-            ingest = TeamIngest(mapper, link, 4)
-            with zenoh.open(_sender_config(port)) as sender:
-                _wait_subscribed(sender, team)
-                sender.put(vertex_key(team, "mallory", 2), message, congestion_control=block)  # another robot
-                sender.put(vertex_key(team, "create1", 3), message, congestion_control=block)  # another id
-                _drain_until(ingest, 2, "both handled")
-                assert link.snapshot().malformed == 2 and mapper.n_vertices == 0 and mapper.store.origins() == {}
-                sender.put(vertex_key(team, "create1", 2), message, congestion_control=block)
-                _drain_until(ingest, 3, "the right key handled")
-            s = link.snapshot()
-            assert (s.inserted, s.malformed) == (1, 2) and mapper.store.origins() == {("create1", 2): 0}
-        finally:
-            link.close()
+    with _receiver(b_path, team, 4) as (mapper, link, ingest, sender):
+        sender.put(vertex_key(team, "mallory", 2), message, congestion_control=block)  # another robot
+        sender.put(vertex_key(team, "create1", 3), message, congestion_control=block)  # another id
+        _drain_until(ingest, 2, "both handled")
+        assert link.snapshot().malformed == 2 and mapper.n_vertices == 0 and mapper.store.origins() == {}
+        sender.put(vertex_key(team, "create1", 2), message, congestion_control=block)
+        _drain_until(ingest, 3, "the right key handled")
+        s = link.snapshot()
+        assert (s.inserted, s.malformed) == (1, 2) and mapper.store.origins() == {("create1", 2): 0}
