@@ -25,7 +25,8 @@ Place rescue (approximate index only). An HNSW search that loses its way returns
 neighbour, the query feature fails the rule, and the match is lost (at 1M features, 4 % of them
 at ``ef_search`` 48). Those features are searched again, exactly, among the features of the
 ``map.rescue_places`` places the frame's matched features come from (their home vertices and
-the vertices joined to them by an edge, at most ``map.rescue_max_features`` features): the
+the vertices joined to them by an edge, at most ``map.rescue_max_features`` features and a
+quarter of the DB): the
 frame's own votes say where it is, a lost feature's true neighbour is almost always there, and
 an exact search over a few thousand features costs a few ms. The two neighbour lists are merged
 (distances are exact in both), so the result only moves toward exact search; the first search
@@ -49,6 +50,11 @@ IntArray = NDArray[np.intp]
 PLACE_K = 4
 #: edge keys pack (a, b) as a * EDGE_KEY + b
 EDGE_KEY = 1 << 32
+#: the place rescue searches at most this share of the DB: in a small map the frame's places are
+#: most of it, and the rescue became an exact search beside the HNSW one (rendered 10k-feature
+#: map: match 6 ms without the rescue, 28 ms with 8000 of its features, 12 ms with a quarter;
+#: ratio recall 0.991, 0.9998, 0.9995)
+RESCUE_MAX_SHARE = 0.25
 
 
 class _Column:
@@ -154,7 +160,7 @@ class FeatureDB:
     def _place_features(self, matched: IntArray) -> IntArray:
         """The features first seen at the ``rescue_places`` home vertices of most ``matched``
         features and at the vertices joined to them, those places first, at most
-        ``rescue_max_features``."""
+        ``rescue_max_features`` and ``RESCUE_MAX_SHARE`` of the DB."""
         homes, count = np.unique(self.feat_home.view[matched], return_counts=True)
         top = homes[np.argsort(-count, kind="stable")[: self.cfg.rescue_places]].astype(np.int64)
         src = self._edge_keys // EDGE_KEY
@@ -166,7 +172,7 @@ class FeatureDB:
         home = self.feat_home.view
         lo, hi = np.searchsorted(home, places, "left"), np.searchsorted(home, places, "right")
         rows = np.concatenate([np.arange(a, b, dtype=np.intp) for a, b in zip(lo, hi, strict=True)])
-        return rows[: self.cfg.rescue_max_features]
+        return rows[: min(self.cfg.rescue_max_features, int(RESCUE_MAX_SHARE * self.n_features))]
 
     def _place_competitor(self, idx: IntArray, d2: NDArray[np.float32]) -> NDArray[np.float32]:
         """d^2 of the nearest neighbour (2..K) not from the first one's place; else the K-th."""

@@ -16,6 +16,7 @@ from numpy.typing import NDArray
 
 from onboard.config import SiftConfig
 from onboard.errors import InputFileError
+from onboard.vision.index import k_smallest
 
 #: frames smaller than this on either side cannot hold a SIFT keypoint and give zero features
 MIN_FRAME_SIDE = 16
@@ -120,16 +121,9 @@ def knn2(query: NDArray[np.uint8], train: NDArray[np.uint8],
     t = train.astype(np.float32)
     tsq = squared_norms(train) if train_sq is None else train_sq
     d2 = tsq[None, :] - 2.0 * (q @ t.T)  # + |q|^2 added below, only to the two kept columns
-    rows = np.arange(nq)
-    qsq = np.einsum("ij,ij->i", q, q)
-    # the nearest, then the nearest of the rest: two linear scans (a partition of each row, or a
-    # sort, costs ~25x more at 700 x 700 and was a tenth of a navigation tick)
-    first = np.argmin(d2, axis=1)
-    index[:, 0], dist2[:, 0] = first, np.maximum(d2[rows, first] + qsq, 0.0)
-    if len(t) > 1:
-        d2[rows, first] = np.inf
-        second = np.argmin(d2, axis=1)
-        index[:, 1], dist2[:, 1] = second, np.maximum(d2[rows, second] + qsq, 0.0)
+    kept = min(2, len(t))
+    index[:, :kept], near = k_smallest(d2, kept)
+    dist2[:, :kept] = np.maximum(near + np.einsum("ij,ij->i", q, q)[:, None], 0.0)
     return index, dist2
 
 

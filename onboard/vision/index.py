@@ -101,16 +101,32 @@ class ExactIndex:
         qsq = np.einsum("ij,ij->i", q, q)[:, None]
         for start in range(0, self._n, BLOCK_ROWS):
             stop = min(self._n, start + BLOCK_ROWS)
-            d2 = self._sq[None, start:stop] - 2.0 * (q @ self._f32[start:stop].T)
-            kk = min(k, stop - start)
-            part = np.argpartition(d2, kk - 1, axis=1)[:, :kk] if stop - start > kk else \
-                np.broadcast_to(np.arange(kk), (len(q), kk))
-            vals = np.take_along_axis(d2, part, axis=1) + qsq
+            d2 = q @ self._f32[start:stop].T
+            d2 *= -2.0
+            d2 += self._sq[None, start:stop]
+            part, vals = k_smallest(d2, min(k, stop - start))
             # the blocks are disjoint: nothing to de-duplicate
             best_i, best_d = _nearest(np.concatenate((best_i, part + start), axis=1),
-                                      np.concatenate((best_d, vals.astype(np.float32)), axis=1), k)
+                                      np.concatenate((best_d, vals + qsq), axis=1), k)
         np.maximum(best_d, 0.0, out=best_d)
         return best_i, best_d
+
+
+def k_smallest(d2: DistArray, k: int) -> tuple[IntArray, DistArray]:
+    """Column ids and values of each row's ``k`` smallest entries, ascending, by ``k`` argmin scans.
+
+    For the few neighbours the match rules fetch (2-4) this is several times cheaper than a
+    partition (``np.argpartition`` over 400 x 8000 distances took 21 ms, four scans 5 ms).
+    Overwrites the entries it returns with +inf.
+    """
+    rows = np.arange(len(d2))
+    index = np.empty((len(d2), k), np.intp)
+    value = np.empty((len(d2), k), np.float32)
+    for j in range(k):
+        index[:, j] = col = np.argmin(d2, axis=1)
+        value[:, j] = d2[rows, col]
+        d2[rows, col] = np.inf
+    return index, value
 
 
 def merge_topk(ia: IntArray, da: DistArray, ib: IntArray, db: DistArray, k: int) -> tuple[IntArray, DistArray]:

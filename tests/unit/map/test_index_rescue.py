@@ -85,3 +85,16 @@ def test_rescue_recovers_the_matches_a_poor_hnsw_search_loses(make_mapper: Mappe
     without, rescued = recall(0), recall(4)
     assert without < 0.97  # the narrow search really loses matches (0.952 when written)
     assert rescued >= 0.99  # 0.996 when written
+
+
+def test_the_rescue_searches_the_frames_top_places_first_and_at_most_a_quarter_of_the_db(
+        make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    m = make_mapper(map={"index": "exact"})
+    build_corridor(m, world, [1.5 * k for k in range(12)])
+    home = np.array([m.db.feat_home.view[i] for i in range(m.db.n_features)])
+    matched = np.flatnonzero(home == 5)[:40]  # a frame whose matches all come from vertex 5
+    rows = m.db._place_features(matched)
+    assert len(rows) <= m.db.n_features // 4
+    # vertex 5's own features lead, then its neighbours' fill the rest of the quarter
+    assert np.array_equal(rows[: (home == 5).sum()], np.flatnonzero(home == 5))
+    assert len(rows) > (home == 5).sum()
