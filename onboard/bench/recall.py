@@ -37,7 +37,7 @@ import numpy as np
 from onboard.bench.recall_data import DEFAULT_DEGRADATIONS, Sequence, degrade, load_sequences
 from onboard.config import Config
 from onboard.vision.features import FeatureExtractor, match_ratio
-from onboard.vision.geometry import MIN_MATCHES, RansacParams, estimate_essential
+from onboard.vision.geometry import MIN_MATCHES, RansacParams, estimate_essential, rotation_deg
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper, map_settings
 from onboard.vision.mapstore import MapStore
@@ -76,9 +76,7 @@ def score(outcomes: Iterable[Outcome]) -> dict[str, Any]:
 def same_place(T_a: np.ndarray, T_b: np.ndarray) -> bool:
     """Cameras (4x4 camera-to-world) within MAX_DISTANCE_M and MAX_ANGLE_DEG of each other."""
     dist = float(np.linalg.norm(T_a[:3, 3] - T_b[:3, 3]))
-    R = T_a[:3, :3].T @ T_b[:3, :3]
-    angle = float(np.degrees(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0))))
-    return dist <= MAX_DISTANCE_M and angle <= MAX_ANGLE_DEG
+    return dist <= MAX_DISTANCE_M and rotation_deg(T_a[:3, :3], T_b[:3, :3]) <= MAX_ANGLE_DEG
 
 
 def features_of(seq: Sequence, cfg: Config) -> list[Query]:

@@ -47,7 +47,7 @@ from onboard.loop import Tick
 from onboard.navigation.motion import BackOff, Turn
 from onboard.navigation.outcome import NavigationOutcome, Phase
 from onboard.navigation.percept import Percept, aged, observe_target
-from onboard.navigation.route import Destination, Route, choose_place, plan_route
+from onboard.navigation.route import Destination, Route, choose_place, no_place_reason, plan_route
 from onboard.navigation.sweep import Sweep
 from onboard.navigation.target import Target
 from onboard.perception import FeatureMarks, Perception, View
@@ -330,8 +330,7 @@ class NavigationMode:
         if self._sweep_advance(phi):
             self.sweep = None
             if self.turns >= self.TURNS:
-                why = "only places a bump led away from" if res.ok else res.status
-                self._finish(False, f"lost: no place in the map verifies from here ({why})")
+                self._finish(False, f"lost: no place in the map verifies from here ({no_place_reason(res)})")
                 return "lost"
             self.turns += 1
             self.turn = Turn(self.robot.base.odometry().theta, self.TURN_RAD, self.TURN_RATE_RAD_S)

@@ -11,9 +11,12 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numpy as np
+
 from onboard.control.observation import USABLE_STATUS
 from onboard.errors import PlanningError
 from onboard.navigation.target import Target
+from onboard.vision.geometry import rotation_deg
 from onboard.vision.localize import LocalizeResult, Query
 from onboard.vision.mapping import Mapper
 from onboard.vision.planning import plan
@@ -44,19 +47,45 @@ class Route:
     error: str | None = None
 
 
+#: a localization claims that the robot's camera is at the vertex's camera. The verified rotation
+#: between the two views says how far the robot's heading is from the vertex's; beyond this (issue
+#: 12's wrong-place rule) the claim is refused and the robot looks on. Measured in the default
+#: world (P3-AT frames at random poses and headings localized in the Create's map, seed 1): 19 of
+#: 65 accepted places faced 48-179 deg away from the robot's camera (a corridor's posters seen
+#: from its other end), and the estimated rotation was within 10 deg of the true one for 60 of
+#: the 65.
+MAX_PLACE_TURN_DEG = 45.0
+
+
 def choose_place(res: LocalizeResult, dest: Destination) -> int | None:
     """The vertex localized at, or the best other verified candidate when that one is avoided.
 
-    None when nothing verifies, or only avoided vertices do: the servo drove into something on
-    its way to those from here, so the robot looks on (sweeps, turns) for another place.
+    None when nothing verifies, when the view verified faces more than :data:`MAX_PLACE_TURN_DEG`
+    away, or when only avoided vertices verify (the servo drove into something on its way to
+    those from here): the robot looks on (sweeps, turns) for another place.
     """
-    if not res.ok or res.vertex is None:
+    if not res.ok or res.vertex is None or turned_away(res):
         return None
     if res.vertex not in dest.avoid:
         return res.vertex
     others = [c for c in res.candidates if c.vertex not in dest.avoid and c.inliers >= dest.link_inliers
               and c.status in USABLE_STATUS]
     return max(others, key=lambda c: c.inliers).vertex if others else None
+
+
+def turned_away(res: LocalizeResult) -> bool:
+    """The accepted view's rotation from the robot's camera exceeds :data:`MAX_PLACE_TURN_DEG`."""
+    tv = res.two_view
+    return tv is not None and tv.R is not None and rotation_deg(np.eye(3), tv.R) > MAX_PLACE_TURN_DEG
+
+
+def no_place_reason(res: LocalizeResult) -> str:
+    """Why :func:`choose_place` found no place in ``res``."""
+    if not res.ok:
+        return res.status
+    if turned_away(res):
+        return f"only views turned more than {MAX_PLACE_TURN_DEG:g} deg from the robot's camera"
+    return "only places a bump led away from"
 
 
 def plan_route(mapper: Mapper, place: int, dest: Destination) -> Route:

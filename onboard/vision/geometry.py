@@ -216,7 +216,7 @@ def _planar_alternatives(best: TwoView, xa: FloatArray, xb: FloatArray, params: 
         t = np.asarray(t, np.float64).ravel()
         # each motion comes twice (t and -t: cheirality settles the sign), one of them is best's;
         # a tilted one cannot outrank a level best, so it is not polished
-        if (np.linalg.norm(t) < 1e-9 or any(_rotation_deg(R, r) < SAME_MOTION_DEG for r in seen)
+        if (np.linalg.norm(t) < 1e-9 or any(rotation_deg(R, r) < SAME_MOTION_DEG for r in seen)
                 or (best_level and vertical_tilt_deg(R) > params.planar_motion_deg)):
             continue
         seen.append(R)
@@ -224,7 +224,7 @@ def _planar_alternatives(best: TwoView, xa: FloatArray, xb: FloatArray, params: 
     return out
 
 
-def _rotation_deg(a: FloatArray, b: FloatArray) -> float:
+def rotation_deg(a: FloatArray, b: FloatArray) -> float:
     """Angle (deg) of the rotation between ``a`` and ``b``."""
     return float(np.degrees(np.arccos(np.clip((np.trace(a.T @ b) - 1.0) / 2.0, -1.0, 1.0))))
 
