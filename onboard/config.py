@@ -133,6 +133,12 @@ class SiftConfig:
                                doc="a frame with fewer features is re-detected down to min_contrast_threshold "
                                    "and keeps its strongest this many; 0 = off")
     min_contrast_threshold: float = spec(0.005, lo=0.0, hi=1.0, doc="the floor of that re-detection")
+    # measured (issue 12): the hard world's webcam (noise sigma 3.1 grey levels) gave views 5 cm apart
+    # a median of 37 inliers at 0 and 58 at 0.35 (a 1.1 px blur); noise-free views 90 and 83
+    denoise_per_noise: float = spec(0.35, lo=0.0, hi=1.0,
+                                    doc="that re-detection first blurs the frame by this many px (Gaussian sigma) per "
+                                        "grey level of its estimated sensor noise, so noise does not fill the "
+                                        "budget; 0 = off")
 
 
 @dataclass(frozen=True)

@@ -7,6 +7,7 @@ which :func:`knn2` provides for two-view matching and for the small-map DB index
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -20,6 +21,11 @@ from onboard.vision.index import k_smallest
 
 #: frames smaller than this on either side cannot hold a SIFT keypoint and give zero features
 MIN_FRAME_SIDE = 16
+#: the sparse pass's noise blur, px: none below MIN (noise under 1.4 grey levels: SIFT's own 1.6 px base
+#: scale would grow by less than 5 %), at most MAX (that base scale)
+MIN_DENOISE_PX, MAX_DENOISE_PX = 0.5, 1.6
+#: Immerkaer's noise kernel: the difference of two Laplacians, blind to smooth structure
+_NOISE_KERNEL = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
 
 
 @dataclass(frozen=True)
@@ -51,11 +57,17 @@ class FeatureExtractor:
     ``min_contrast_threshold`` and keeps its ``feature_budget`` strongest (by DoG response, so
     the first pass's keypoints come first). Frames with enough texture are untouched and pay
     nothing; only sparse frames pay the second pass.
+
+    Sensor noise: at so low a contrast a noisy frame's budget fills with noise, which repeats in
+    no other frame. The second pass therefore detects on the frame blurred by ``denoise_per_noise``
+    px per grey level of its estimated noise (:func:`noise_sigma`; at most :data:`MAX_DENOISE_PX`);
+    a clean frame's estimate is too small to blur it.
     """
 
     def __init__(self, sift: SiftConfig | None = None) -> None:
         s = sift or SiftConfig()
         self.budget = s.feature_budget
+        self.denoise_per_noise = s.denoise_per_noise
         self._sift = self._create(s, s.contrast_threshold)
         # the second pass keeps the strongest before describing them (SIFT's own nfeatures cut)
         self._sparse = (self._create(s, min(s.min_contrast_threshold, s.contrast_threshold), s.feature_budget)
@@ -75,7 +87,7 @@ class FeatureExtractor:
             grey = cv2.normalize(grey, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
         keypoints, desc = self._sift.detectAndCompute(grey, None)
         if self._sparse is not None and len(keypoints) < self.budget:
-            keypoints, desc = self._sparse.detectAndCompute(grey, None)
+            keypoints, desc = self._sparse.detectAndCompute(self._denoised(grey), None)
             if len(keypoints) > self.budget:
                 keep = np.argsort([-k.response for k in keypoints], kind="stable")[: self.budget]
                 keypoints, desc = [keypoints[i] for i in keep], desc[keep]
@@ -85,6 +97,25 @@ class FeatureExtractor:
         scale = np.array([k.size for k in keypoints], dtype=np.float32)
         angle = np.array([k.angle for k in keypoints], dtype=np.float32)
         return Features(xy, scale, angle, np.clip(np.rint(desc), 0, 255).astype(np.uint8))
+
+    def _denoised(self, grey: NDArray[np.uint8]) -> NDArray[np.uint8]:
+        """The frame the sparse pass detects on: blurred in proportion to its sensor noise."""
+        sigma = min(self.denoise_per_noise * noise_sigma(grey), MAX_DENOISE_PX)
+        return cv2.GaussianBlur(grey, (0, 0), sigma) if sigma >= MIN_DENOISE_PX else grey
+
+
+def noise_sigma(grey: NDArray[np.uint8]) -> float:
+    """The sensor noise of a grey frame, grey levels (Immerkaer 1996, "Fast noise variance estimation").
+
+    The frame convolved with the difference of two Laplacians, which cancels smooth image
+    structure: ``sigma = sqrt(pi / 2) / (6 (W - 2) (H - 2)) * sum |I * N|`` over the interior.
+    Texture raises the estimate too, so it is an upper bound on a textured frame (the real
+    indoor sets at 320x240 read 1.4-2.9; the hard world's webcam 3.1, noise-free 0.3-0.5).
+    """
+    if min(grey.shape[:2]) < 3:
+        return 0.0
+    r = cv2.filter2D(grey.astype(np.float32), -1, _NOISE_KERNEL)[1:-1, 1:-1]
+    return float(math.sqrt(math.pi / 2) / 6 * np.abs(r).mean())
 
 
 def read_image(path: str | Path) -> NDArray[np.uint8]:
