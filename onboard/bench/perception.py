@@ -2,9 +2,10 @@
 
 Frames are rendered from the simulated world along the corridor loop (real OpenCV SIFT on real
 pixels); the map is built from every other frame through the robot's own localize-or-insert, and
-the frames in between are the queries (only those between map frames: a frame past the map's end
-would time the lost robot's fallbacks, not the step). One core (cv2 and BLAS threads limited by the caller's
-environment; set OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 for a strict one-core figure).
+the frames in between are the queries (only those between two map frames: a frame past the
+map's end would time the lost robot's fallbacks, not the step). One core (cv2 and BLAS threads
+limited by the caller's environment; set OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 for a strict
+one-core figure).
 Target (DESIGN.md section 6): >= 60 Hz for SIFT + localization.
 
 Each stage is timed twice: wall time (``*_ms``: what a quiet machine's core gives) and this
@@ -64,7 +65,7 @@ def run(cfg: Config, *, target_features: int = 10_000, queries: int = 100, seed:
             if mapper.n_features >= target_features:
                 break
         build_s = time.perf_counter() - t0
-        held_out = frames[1:2 * used:2][:queries]  # the frames between the map's: every one is in the map
+        held_out = frames[1:2 * used - 1:2][:queries]  # between map frames 2j and 2j + 2
         sift_ms, loc_ms, sift_cpu, loc_cpu, bare_cpu, ok = [], [], [], [], [], 0
         bare = cv2.SIFT_create()
         for img in held_out:

@@ -26,9 +26,8 @@ neighbour, the query feature fails the rule, and the match is lost (at 1M featur
 at ``ef_search`` 48). Those features are searched again, exactly, among the features of the
 ``map.rescue_places`` places the frame's matched features come from (their home vertices and
 the vertices joined to them by an edge, at most ``map.rescue_max_features`` features and a
-quarter of the DB): the
-frame's own votes say where it is, a lost feature's true neighbour is almost always there, and
-an exact search over a few thousand features costs a few ms. The two neighbour lists are merged
+quarter of the DB): the frame's own votes say where it is, a lost feature's true neighbour is
+almost always there, and an exact search over a few thousand features costs a few ms. The two neighbour lists are merged
 (distances are exact in both), so the result only moves toward exact search; the first search
 stays global on every frame, so a robot that is lost is found by it.
 """

@@ -1,8 +1,9 @@
 """SIFT features (paper IV-A) and ratio-test matching (paper IV-B.2).
 
 OpenCV's SIFT descriptors are integers 0..255 stored as float32; we keep them as uint8
-(lossless, 4x smaller). Nearest neighbours are exact L2 by BLAS (``|q|^2 + |t|^2 - 2 q.t``),
-which :func:`knn2` provides for two-view matching and for the small-map DB index alike.
+(lossless, 4x smaller). Nearest neighbours are exact L2 by BLAS (``|q|^2 + |t|^2 - 2 q.t``):
+:func:`knn2` for two-view matching, with the argmin scans of the exact DB index
+(:func:`~onboard.vision.index.k_smallest`).
 """
 
 from __future__ import annotations

@@ -116,7 +116,7 @@ def k_smallest(d2: DistArray, k: int) -> tuple[IntArray, DistArray]:
     """Column ids and values of each row's ``k`` smallest entries, ascending, by ``k`` argmin scans.
 
     For the few neighbours the match rules fetch (2-4) this is several times cheaper than a
-    partition (``np.argpartition`` over 400 x 8000 distances took 21 ms, four scans 5 ms).
+    partition (one thread, 400 x 8000 distances: ``np.argpartition`` 9.3 ms, four scans 2.6 ms).
     Overwrites the entries it returns with +inf.
     """
     rows = np.arange(len(d2))
