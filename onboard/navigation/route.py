@@ -74,9 +74,13 @@ def choose_place(res: LocalizeResult, dest: Destination) -> int | None:
 
 
 def turned_away(res: LocalizeResult) -> bool:
-    """The accepted view's rotation from the robot's camera exceeds :data:`MAX_PLACE_TURN_DEG`."""
+    """The accepted view's rotation from the robot's camera exceeds :data:`MAX_PLACE_TURN_DEG`, or
+    may: a rival motion that explains the view nearly as well turns that far (a plane's second
+    decomposition, a weak E; :data:`~onboard.vision.geometry.RIVAL_SHARE`)."""
     tv = res.two_view
-    return tv is not None and tv.R is not None and rotation_deg(np.eye(3), tv.R) > MAX_PLACE_TURN_DEG
+    if tv is None or tv.R is None:
+        return False
+    return max(rotation_deg(np.eye(3), r) for r in (tv.R, *tv.rivals)) > MAX_PLACE_TURN_DEG
 
 
 def no_place_reason(res: LocalizeResult) -> str:
@@ -84,7 +88,8 @@ def no_place_reason(res: LocalizeResult) -> str:
     if not res.ok:
         return res.status
     if turned_away(res):
-        return f"only views turned more than {MAX_PLACE_TURN_DEG:g} deg from the robot's camera"
+        return (f"only views turned more than {MAX_PLACE_TURN_DEG:g} deg from the robot's camera "
+                "(by the verified motion or one that fits nearly as well)")
     return "only places a bump led away from"
 
 

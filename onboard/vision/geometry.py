@@ -20,6 +20,10 @@ Two estimators:
   tilts the vertical by more than that ranks below one that does not (the wrong decomposition
   tilted it 6-9 degrees for the Create on the P3-AT's map and in the tests, the right one under
   1 degree).
+  Where the points off the plane are too few to decide (a weak E of 15-20 inliers), the motion
+  that lost is no less likely than the one that won: every other motion that explains at least
+  :data:`RIVAL_SHARE` of the winner's inliers is kept in ``TwoView.rivals``, so that a claim
+  resting on the rotation (a place faces the robot's way) can ask whether all of them agree.
 * :func:`estimate_fundamental` (uncalibrated): pixels in, the 7/8-point solver inside RANSAC,
   F. On the real TUM pairs E was several times more accurate (see the geometry tests and the
   issue note), so it is only used when the intrinsics are unknown.
@@ -58,6 +62,12 @@ PLANAR_SHARE = 0.9
 PLANAR_MAX_ITERS = 50
 #: a homography decomposition this close (deg) to the RANSAC candidate's rotation is that motion
 SAME_MOTION_DEG = 2.0
+#: another motion explaining this share of the best one's inliers is a rival (module doc).
+#: Measured (default world, P3-AT frames at 300 random poses localized in the Create's map): the
+#: four places whose estimated rotation was 25-113 deg off the truth had a rival turned like the
+#: truth explaining 0.62-0.95 of the winner's inliers (15-20 of them); of 114 right rotations, 2
+#: had a rival beyond 45 deg at this share
+RIVAL_SHARE = 0.6
 
 
 @dataclass(frozen=True)
@@ -99,6 +109,7 @@ class TwoView:
     R: FloatArray | None = None  # calibrated only: x_b = R x_a + t (camera frames); no_baseline: the rotation
     t: FloatArray | None = None  # unit translation
     parallax_px: float = float("nan")  # median residual of the inliers under the best pure rotation, px
+    rivals: tuple[FloatArray, ...] = ()  # calibrated only: rotations of the other motions that fit (RIVAL_SHARE)
 
     @property
     def ok(self) -> bool:
@@ -180,9 +191,19 @@ def estimate_essential(xa: NDArray[np.floating], xb: NDArray[np.floating], param
     cands = [_essential_candidate(E[3 * k:3 * k + 3], xa, xb, params, focal_a, focal_b, refine)
              for k in range(E.shape[0] // 3)]
     best = max(cands, key=lambda tv: _rank(tv, params))
-    cands += _planar_alternatives(best, xa, xb, params, focal_a, focal_b, refine)
+    planar, others = _planar_alternatives(best, xa, xb, params, focal_a, focal_b, refine)
+    cands += planar
     best = max(cands, key=lambda tv: _rank(tv, params))
+    best = replace(best, rivals=_rivals(best, cands + others))
     return _with_baseline_check(best, xa, xb, params, np.sqrt(focal_a * focal_b))
+
+
+def _rivals(best: TwoView, cands: list[TwoView]) -> tuple[FloatArray, ...]:
+    """The rotations of the candidates other than ``best`` that explain :data:`RIVAL_SHARE` of its inliers."""
+    if best.R is None:
+        return ()
+    return tuple(c.R for c in cands if c.R is not None and c.inliers >= RIVAL_SHARE * best.inliers
+                 and rotation_deg(c.R, best.R) >= SAME_MOTION_DEG)
 
 
 def vertical_tilt_deg(R: FloatArray) -> float:
@@ -197,17 +218,21 @@ def _rank(tv: TwoView, params: RansacParams) -> tuple[bool, int]:
 
 
 def _planar_alternatives(best: TwoView, xa: FloatArray, xb: FloatArray, params: RansacParams,
-                         focal_a: float, focal_b: float, refine: bool) -> list[TwoView]:
-    """When one homography explains E's inliers, the candidates of its decompositions (module doc)."""
+                         focal_a: float, focal_b: float, refine: bool) -> tuple[list[TwoView], list[TwoView]]:
+    """The motions of the decompositions of the homography that explains most of E's inliers
+    (module doc): candidates when it explains :data:`PLANAR_SHARE` of them (the scene is planar),
+    else only possible rivals (scored unpolished: they never replace ``best``)."""
     if best.matrix is None:
-        return []
+        return [], []
     use = symmetric_epipolar_distance(best.matrix, xa, xb, focal_a, focal_b) <= 2.0 * params.threshold_px**2
     if use.sum() < MIN_MATCHES:
-        return []
+        return [], []
     H, hmask = cv2.findHomography(xa[use], xb[use], cv2.RANSAC, 2.0 * params.threshold_px / focal_b,
                                   maxIters=PLANAR_MAX_ITERS)
-    if H is None or hmask is None or hmask.sum() < PLANAR_SHARE * use.sum():
-        return []
+    if H is None or hmask is None:
+        return [], []
+    planar = hmask.sum() >= PLANAR_SHARE * use.sum()
+    refine = refine and planar
     _, rotations, translations, _ = cv2.decomposeHomographyMat(H, np.eye(3))
     best_level = _rank(best, params)[0] and params.planar_motion_deg > 0.0
     out: list[TwoView] = []
@@ -215,13 +240,13 @@ def _planar_alternatives(best: TwoView, xa: FloatArray, xb: FloatArray, params: 
     for R, t in zip(rotations, translations, strict=True):
         t = np.asarray(t, np.float64).ravel()
         # each motion comes twice (t and -t: cheirality settles the sign), one of them is best's;
-        # a tilted one cannot outrank a level best, so it is not polished
+        # a tilted one can neither outrank a level best nor rival it (robots on one floor), so it is skipped
         if (np.linalg.norm(t) < 1e-9 or any(rotation_deg(R, r) < SAME_MOTION_DEG for r in seen)
                 or (best_level and vertical_tilt_deg(R) > params.planar_motion_deg)):
             continue
         seen.append(R)
         out.append(_essential_candidate(skew(t / np.linalg.norm(t)) @ R, xa, xb, params, focal_a, focal_b, refine))
-    return out
+    return (out, []) if planar else ([], out)
 
 
 def rotation_deg(a: FloatArray, b: FloatArray) -> float:
@@ -335,7 +360,7 @@ def _with_baseline_check(tv: TwoView, xa: FloatArray, xb: FloatArray, params: Ra
     if explained >= max(params.min_inliers, int(0.9 * tv.inliers)) and tv.status != "too_few_matches":
         # E's R and cheirality inliers mean nothing without a baseline: report the rotation and its inliers
         return replace(tv, status="no_baseline", parallax_px=parallax, R=R, inliers=explained,
-                       inlier_mask=res <= 2.0 * params.threshold_px)
+                       inlier_mask=res <= 2.0 * params.threshold_px, rivals=())
     return replace(tv, parallax_px=parallax)
 
 

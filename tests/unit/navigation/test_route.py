@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -40,7 +41,18 @@ def test_a_view_facing_away_from_the_robots_camera_is_refused(turn_deg: float) -
     # a corridor's posters seen from its other end verify, but the robot is not at that camera
     res = _localized(7, turn_deg)
     assert choose_place(res, DEST) is None
-    assert no_place_reason(res) == f"only views turned more than {MAX_PLACE_TURN_DEG:g} deg from the robot's camera"
+    assert no_place_reason(res) == (f"only views turned more than {MAX_PLACE_TURN_DEG:g} deg from the robot's camera "
+                                    "(by the verified motion or one that fits nearly as well)")
+
+
+@pytest.mark.parametrize(("rival_deg", "place"), [(30.0, 7), (-20.0, 7), (97.0, None), (-60.0, None)])
+def test_a_rival_motion_turned_away_refuses_the_place(rival_deg: float, place: int | None) -> None:
+    # a plane's two decompositions: the verified one turns 8 deg, its rival (nearly as many
+    # inliers) like the truth; the rotation alone cannot tell which, so the place is refused
+    res = _localized(7, 8.0)
+    assert res.two_view is not None
+    res = replace(res, two_view=replace(res.two_view, rivals=(_yaw(rival_deg),)))
+    assert choose_place(res, DEST) == place
 
 
 def test_an_avoided_place_gives_way_to_the_best_other_candidate_seen_well() -> None:

@@ -15,6 +15,7 @@ from onboard.vision.geometry import (
     estimate_essential,
     estimate_fundamental,
     fundamental_from_essential,
+    rotation_deg,
     symmetric_epipolar_distance,
     vertical_tilt_deg,
 )
@@ -157,6 +158,34 @@ def test_one_wall_in_view_resolved_by_the_floor_bound_motion() -> None:
         assert abs(math.degrees(math.atan2(-tv.R[0, 2], tv.R[2, 2]) - yaw)) < 5.0, seed
         assert vertical_tilt_deg(tv.R) < 3.0
         assert float(tv.baseline_in_a @ (centre / np.linalg.norm(centre))) > 0.99, seed
+
+
+def test_a_wall_seen_from_one_height_keeps_the_motion_that_lost_as_a_rival() -> None:
+    """Two level cameras at one height, 10 degrees apart, see one wall: both decompositions of
+    its homography are level and explain every point, and RANSAC returns either (the wrong one
+    turns about 21 degrees). Whichever wins, the other is its rival, so the true turn is always
+    among the motions reported; a claim on the turn can then ask all of them."""
+    cam = CameraModel(290, 290, 160, 120)
+    wrong_winner = 0
+    for seed in range(10):
+        xa, xb = _wall_views(seed, cam, cam, np.array([1.2, 0.0, 1.0]), math.radians(10.0))
+        tv = estimate_essential(xa, xb, RansacParams(planar_motion_deg=5.0), cam.fx, cam.fx)
+        assert tv.ok and tv.R is not None
+        turns = [rotation_deg(np.eye(3), r) for r in (tv.R, *tv.rivals)]
+        assert tv.rivals, seed
+        assert min(abs(t - 10.0) for t in turns) < 3.0, (seed, turns)
+        wrong_winner += abs(turns[0] - 10.0) >= 3.0
+    assert wrong_winner > 0  # the ambiguity is real on these seeds, not only possible
+
+
+@pytest.mark.parametrize("n", [30, 400])
+def test_a_scene_in_depth_has_no_rival_motion(n: int) -> None:
+    # points off any one plane decide the motion, down to 20 inliers
+    for seed in range(5):
+        sc = make_scene(seed, CAM_A, CAM_B, n=n, noise_px=0.5, outliers=0.3, C_b=(0.3, 0.1, 2.0))
+        tv = estimate_essential(CAM_A.to_canonical(sc.pix_a), CAM_B.to_canonical(sc.pix_b), RansacParams(),
+                                CAM_A.fx, CAM_B.fx)
+        assert tv.ok and tv.rivals == (), seed
 
 
 def test_epipole_at_infinity() -> None:
