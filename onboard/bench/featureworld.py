@@ -31,6 +31,11 @@ BASE_SIGMA = 20.0
 OBS_SIGMA = 14.0
 LOG_SPREAD = 0.4
 PIXEL_NOISE = 0.5
+#: a landmark's physical size (m, uniform in this range): a keypoint's diameter is the camera's
+#: angle per pixel into size / range, as SIFT's scale follows a patch's range, with lognormal
+#: noise of SIZE_SPREAD per observation
+SIZE_M = (0.03, 0.12)
+SIZE_SPREAD = 0.1
 DATA_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 
@@ -106,10 +111,12 @@ class CorridorWorld:
         self.max_range = max_range
         self.clutter = clutter
         self.pool = pool if pool is not None else descriptor_pool("procedural")[0]
-        self._metres: OrderedDict[int, tuple[NDArray[np.float64], NDArray[np.float32], int]] = OrderedDict()
+        self._metres: OrderedDict[int, tuple[NDArray[np.float64], NDArray[np.float32], int, NDArray[np.float64]]] = (
+            OrderedDict())
 
-    def _metre(self, m: int) -> tuple[NDArray[np.float64], NDArray[np.float32], int]:
-        """Landmark positions, base descriptors (float, pre-normalization) and first id of metre m."""
+    def _metre(self, m: int) -> tuple[NDArray[np.float64], NDArray[np.float32], int, NDArray[np.float64]]:
+        """Landmark positions, base descriptors (float, pre-normalization), first id and physical
+        sizes (m) of metre m."""
         if m not in self._metres:
             rng = np.random.default_rng((self.seed, m))
             n = rng.poisson(self.density)
@@ -117,19 +124,21 @@ class CorridorWorld:
             pts = np.column_stack((side * self.half_width, rng.uniform(-1.0, 1.2, n), m + rng.random(n)))
             base = self.pool[rng.integers(0, len(self.pool), n)].astype(np.float32)
             base = sift_normalize(base + rng.normal(0.0, BASE_SIGMA, base.shape)).astype(np.float32)
+            size = rng.uniform(*SIZE_M, n)
             if len(self._metres) >= 64:  # keep memory bounded: drop the oldest generated metre
                 self._metres.popitem(last=False)
-            self._metres[m] = (pts, base, m * 100000)
+            self._metres[m] = (pts, base, m * 100000, size)
         return self._metres[m]
 
     def view(self, z: float, camera: CameraModel, rng: np.random.Generator, yaw: float = 0.0) -> View:
         """What a camera at (0, 0, z) looking along +z (turned by ``yaw`` rad, left +) sees."""
-        pts_l, base_l, ids_l = [], [], []
+        pts_l, base_l, ids_l, size_l = [], [], [], []
         for m in range(max(0, math.floor(z) - 1), math.floor(z + self.max_range) + 1):
-            pts, base, first = self._metre(m)
+            pts, base, first, size_m = self._metre(m)
             pts_l.append(pts)
             base_l.append(base)
             ids_l.append(first + np.arange(len(pts)))
+            size_l.append(size_m)
         world = np.concatenate(pts_l) - np.array([0.0, 0.0, z])
         c, s = math.cos(yaw), math.sin(yaw)
         # camera frame: x right, y down, z forward; world x right, y up; yaw turns left (+)
@@ -146,15 +155,19 @@ class CorridorWorld:
         desc = sift_normalize(base + rng.normal(0.0, 1.0, base.shape) * sigma)
         xy = pix[keep] + rng.normal(0.0, PIXEL_NOISE, (n, 2))
         landmark = np.concatenate(ids_l)[keep].astype(np.intp)
+        range_m = np.linalg.norm(cam[keep], axis=1)
+        per_px = camera.angular_size(pix[keep], np.ones(n))  # rad per pixel there
+        size_px = np.concatenate(size_l)[keep] / range_m / per_px * np.exp(rng.normal(0.0, SIZE_SPREAD, n))
         k = round(self.clutter * n)
         if k:  # features of things that are not landmarks (people, reflections): never seen again
             junk = self.pool[rng.integers(0, len(self.pool), k)].astype(np.float32)
             desc = np.concatenate((desc, sift_normalize(junk + rng.normal(0.0, BASE_SIGMA, junk.shape))))
             xy = np.concatenate((xy, rng.uniform((0, 0), (camera.width, camera.height), (k, 2))))
             landmark = np.concatenate((landmark, np.full(k, -1, np.intp)))
+            size_px = np.concatenate((size_px, rng.uniform(2.0, 12.0, k)))
         inside_img = (xy[:, 0] >= 0) & (xy[:, 0] < camera.width) & (xy[:, 1] >= 0) & (xy[:, 1] < camera.height)
         sel = np.flatnonzero(inside_img)
         m = len(sel)
-        feats = Features(xy[sel].astype(np.float32), rng.uniform(2.0, 12.0, m).astype(np.float32),
+        feats = Features(xy[sel].astype(np.float32), size_px[sel].astype(np.float32),
                          rng.uniform(0.0, 360.0, m).astype(np.float32), desc[sel])
         return View(feats, landmark[sel], z, yaw)

@@ -5,7 +5,8 @@ every vertex its DB feature appears in. The best-voted vertices are verified by 
 matrix between the query's and the vertex's canonical zero-tilt coordinates (5-point RANSAC,
 :func:`~onboard.vision.geometry.estimate_essential`, thresholds in each camera's own pixels,
 so a camera with other intrinsics or tilt localizes in the same map). A vertex is accepted when
-the inliers reach ``vision.min_inliers`` and span ``vision.min_inlier_spread`` of the query's
+the inliers reach ``vision.min_inliers``, exceed what chance gives among its pairs
+(:data:`CHANCE_INLIERS_PER_SQRT`), and span ``vision.min_inlier_spread`` of the query's
 view (:func:`inlier_spread`): inliers on one small patch are evidence of an *object*, which a
 building repeats (doors, extinguishers, one poster at two places), not of a *place*. The most
 inliers wins.
@@ -15,6 +16,12 @@ keyframes of one landmark, or the place rule's competitors veto its matches), th
 ``direct_candidates`` best-voted vertices are matched image to image: the query's features
 against the vertex's own appearances by the ratio test, verified the same way (issue 12; the
 exhaustive reference of ``bench recall`` is this test against every frame).
+
+The robot's place is the nearest verified view (:meth:`Localizer.nearest`): keyframes along a
+route are ~0.5 m apart and look at the same walls, so the best-voted one of two neighbours is as
+often the one behind as the one at the robot. A monocular E has no scale, but the features do:
+the median ratio of the inliers' angular sizes in the two views is the ratio of the two cameras'
+ranges to the scene, 1 at the same range (:func:`range_log`).
 
 Verification runs in vote order and skips a candidate whose votes cannot beat the best accepted
 inlier count (inliers never exceed votes) or reach ``min_inliers``. With ``vision.pool_votes`` the
@@ -28,7 +35,8 @@ verified without the Levenberg-Marquardt polish (RANSAC's inlier count is what d
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 from typing import Protocol
 
@@ -45,6 +53,21 @@ FloatArray = NDArray[np.float64]
 
 #: TwoView statuses that count as a verified match (no_baseline: same place, epipoles undefined)
 ACCEPTED = ("ok", "no_baseline")
+#: the nearest view (Localizer.nearest): a neighbour competes with this share of the best's
+#: inliers, and replaces it when its range to the scene is nearer the query's by this (ln, ~5 %).
+#: Measured (default world, P3-AT frames at 120 random poses in the Create's map): the chosen
+#: camera's mean distance 0.97 -> 0.89 m, places over 1 m or 45 deg away 50 -> 44 (before the
+#: turn rule); on TUM long_office a 19-inlier neighbour beside a 123-inlier best, moved sideways
+#: (no range change), was picked 1.4 m off without the share
+NEAR_SHARE = 0.5
+NEAR_MARGIN = 0.05
+#: RANSAC finds an E for pairs that are not two views of one scene too, and the more pairs the
+#: more inliers: measured on random pixel pairs at 320x240 (40 seeds each), its best E explained
+#: at most 12, 15, 18, 23, 22, 27, 31 of 100, 200, 300, 400, 600, 800, 1200 pairs (1.2 sqrt(n) at
+#: most; the mean ~7 + 0.006 n); the corridor map's own descriptors with their positions
+#: shuffled, 19 of 532, above min_inliers. A verification needs more inliers than this times
+#: sqrt(pairs)
+CHANCE_INLIERS_PER_SQRT = 1.5
 
 
 class VertexAppearances(Protocol):
@@ -58,6 +81,9 @@ class VertexAppearances(Protocol):
 
     @property
     def canonical(self) -> FloatArray: ...
+
+    @property
+    def angular_size(self) -> FloatArray: ...
 
 
 @dataclass(frozen=True)
@@ -86,6 +112,12 @@ class Query:
         return float(np.sqrt(self.camera.fx * self.camera.fy))
 
 
+def needed_inliers(min_inliers: int, pairs: int) -> int:
+    """Inliers that verify ``pairs`` matches: ``min_inliers``, and more than chance gives among
+    them (:data:`CHANCE_INLIERS_PER_SQRT`)."""
+    return max(min_inliers, math.ceil(CHANCE_INLIERS_PER_SQRT * math.sqrt(pairs)))
+
+
 @dataclass(frozen=True)
 class Verification:
     """The query matched to one vertex: the pairs that voted for it and their two-view geometry."""
@@ -109,9 +141,17 @@ class Verification:
         return self.two_view.inlier_mask
 
     @property
+    def needed(self) -> int:
+        return needed_inliers(self.min_inliers, self.votes)
+
+    @property
+    def geometric(self) -> bool:
+        """The pairs verify as two views of one scene (whatever the inliers' spread)."""
+        return self.two_view.status in ACCEPTED and self.inliers >= self.needed
+
+    @property
     def accepted(self) -> bool:
-        return (self.two_view.status in ACCEPTED and self.inliers >= self.min_inliers
-                and self.spread >= self.min_spread)
+        return self.geometric and self.spread >= self.min_spread
 
 
 @dataclass(frozen=True)
@@ -243,8 +283,31 @@ class Localizer:
                 continue
             self.verify(ev, int(v))
 
-    def localize(self, query: Query, n_vertices: int, refine: bool = False) -> tuple[LocalizeResult, Evidence | None]:
-        """Vote, verify the top ``max_candidates``, accept the most inliers (>= min_inliers)."""
+    def nearest(self, ev: Evidence, neighbours_of: Callable[[int], Iterable[int]]) -> Verification | None:
+        """The best verification, or the graph neighbour of it that verifies on its own pairs
+        with :data:`NEAR_SHARE` of its inliers at a range to the scene nearer the query's by
+        :data:`NEAR_MARGIN` or more (the least ``|range_log|``; module doc)."""
+        best = ev.best()
+        if best is None or self.appearances_of is None:
+            return best
+        near = []
+        for v in neighbours_of(best.vertex):
+            if ev.votes_for(v) >= max(self.params.min_inliers, NEAR_SHARE * best.inliers):
+                ver = self.verify(ev, v)
+                near += [ver] if ver.accepted and ver.inliers >= NEAR_SHARE * best.inliers else []
+        if not near:
+            return best
+        appearances_of = self.appearances_of
+
+        def off(ver: Verification) -> float:
+            return abs(range_log(ev.query, ver, appearances_of(ver.vertex)))
+        other = min(near, key=off)
+        return other if off(other) <= off(best) - NEAR_MARGIN else best
+
+    def localize(self, query: Query, n_vertices: int, refine: bool = False,
+                 neighbours_of: Callable[[int], Iterable[int]] | None = None) -> tuple[LocalizeResult, Evidence | None]:
+        """Vote, verify the top ``max_candidates``, accept the most inliers (>= min_inliers); with
+        ``neighbours_of`` (the appearance graph's), the nearest verified view (:meth:`nearest`)."""
         n = len(query)
         if n == 0:
             return LocalizeResult("no_features", None), None
@@ -255,7 +318,8 @@ class Localizer:
         if ev.best() is None:
             for v in ev.order[:self.direct_candidates]:
                 self.verify_direct(ev, int(v))
-        res = result_from(ev, self.params.min_inliers)
+        chosen = self.nearest(ev, neighbours_of) if neighbours_of is not None else None
+        res = result_from(ev, self.params.min_inliers, chosen=chosen)
         if refine and res.ok and res.two_view is not None and res.two_view.status == "ok":
             assert res.verified_vertex is not None
             tv = estimate_essential(res.query_xy, res.vertex_xy, self.params, query.focal,
@@ -263,6 +327,22 @@ class Localizer:
             if tv.status == "ok":
                 res = replace(res, two_view=tv, inliers=tv.inliers, inlier_mask=tv.inlier_mask)
         return res, ev
+
+
+def range_log(query: Query, ver: Verification, vertex: VertexAppearances) -> float:
+    """ln of (the query camera's range to the scene / the vertex camera's): the median over the
+    inliers of ln(angular size in the vertex's view / angular size in the query's), which is free
+    of the two cameras' intrinsics and tilt (:meth:`~onboard.vision.camera.CameraModel.angular_size`).
+    0 at the same range; > 0 when the vertex's camera stood nearer the scene."""
+    feature = ver.feature[ver.inlier_mask]
+    if len(feature) == 0:
+        return float("inf")
+    order = np.argsort(vertex.feature)
+    at = order[np.searchsorted(vertex.feature, feature, sorter=order)]
+    f = query.features
+    qi = ver.query_index[ver.inlier_mask]
+    size = query.camera.angular_size(f.xy[qi], f.scale[qi])
+    return float(np.median(np.log(vertex.angular_size[at] / size)))
 
 
 def inlier_spread(query: Query, index: IntArray, mask: NDArray[np.bool_]) -> float:
@@ -277,25 +357,26 @@ def inlier_spread(query: Query, index: IntArray, mask: NDArray[np.bool_]) -> flo
 
 
 def views_agree(a: Query, b: Query, params: RansacParams, ratio: float) -> bool:
-    """Two frames verify each other directly (ratio-test matches, E by RANSAC, >= min_inliers)."""
+    """Two frames verify each other directly (ratio-test matches, E by RANSAC, :func:`needed_inliers`)."""
     ia, ib = match_ratio(a.features.descriptors, b.features.descriptors, ratio)
     tv = estimate_essential(a.canonical[ia], b.canonical[ib], params, a.focal, b.focal, refine=False)
-    return tv.status in ACCEPTED and tv.inliers >= params.min_inliers
+    return tv.status in ACCEPTED and tv.inliers >= needed_inliers(params.min_inliers, len(ia))
 
 
 def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
-                edges: tuple[tuple[int, int], ...] = ()) -> LocalizeResult:
-    """Summarize the evidence: the accepted vertex and its pairs, or the failure reason."""
+                edges: tuple[tuple[int, int], ...] = (), chosen: Verification | None = None) -> LocalizeResult:
+    """Summarize the evidence: the accepted vertex (``chosen``, default the most inliers) and its
+    pairs, or the failure reason."""
     top_votes = int(ev.counts[ev.order[0]]) if len(ev.order) else 0
     cands = tuple(Candidate(v.vertex, v.votes, v.inliers, v.two_view.status)
                   for v in sorted(ev.verified.values(), key=lambda v: -v.votes))
     common = {"n_features": len(ev.query), "matched": len(ev.matches), "candidates": cands,
               "inserted": inserted, "edges": edges}
-    best = ev.best()
+    best = chosen or ev.best()
     if best is None:
         if len(ev.matches) < min_inliers:
             status = "too_few_matches"
-        elif any(v.two_view.status in ACCEPTED and v.inliers >= min_inliers for v in ev.verified.values()):
+        elif any(v.geometric for v in ev.verified.values()):
             status = "object_only"  # verified, but on a patch too small to tell the place (min_spread)
         elif top_votes < min_inliers:
             status = "votes_split"

@@ -222,8 +222,9 @@ class Mapper:
         return Query.from_features(self._extractor.extract(frame), cam)
 
     def localize(self, frame: Frame, camera: CameraModel | None = None, *, refine: bool = False) -> LocalizeResult:
-        """Where is this frame? Never changes the map. ``refine``: LM-polish the winner's E/epipoles."""
-        return self.localizer.localize(self.query(frame, camera), self.n_vertices, refine)[0]
+        """Where is this frame: the nearest verified view (:meth:`Localizer.nearest`)? Never changes
+        the map. ``refine``: LM-polish the chosen view's E/epipoles."""
+        return self.localizer.localize(self.query(frame, camera), self.n_vertices, refine, self.graph.neighbours)[0]
 
     def process(self, frame: Frame, source: str, camera: CameraModel | None = None, *,
                 image: NDArray[np.uint8] | None = None, pose: VertexPose | None = None) -> LocalizeResult:

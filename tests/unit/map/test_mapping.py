@@ -68,9 +68,10 @@ def test_failure_reasons(make_mapper: MapperFactory, world: CorridorWorld, pool:
     view = world.view(2.0, CAM, rng).features
     noise = sift_normalize(rng.random((len(view), 128)) ** 4 * 255)
     assert m.localize(Features(view.xy, view.scale, view.orientation, noise)).status == "too_few_matches"
-    # another corridor: a few chance look-alikes, spread over vertices
+    # another corridor: a few chance look-alikes, spread over vertices or, when min_inliers of
+    # them fall on one, without a consistent epipolar geometry
     other = m.localize(CorridorWorld(seed=77, pool=pool).view(2.0, CAM, rng).features)
-    assert other.status in ("too_few_matches", "votes_split") and other.vertex is None
+    assert other.status in ("too_few_matches", "votes_split", "ransac_failed") and other.vertex is None
     # the map's own descriptors, geometry scrambled: votes but no consistent epipolar geometry
     view = world.view(4.0, CAM, rng).features
     shuffled = Features(view.xy[rng.permutation(len(view))], view.scale, view.orientation, view.descriptors)
@@ -195,3 +196,23 @@ def test_place_rule_keeps_one_entry_per_landmark_where_the_paper_rule_duplicates
     # measured: paper 1.40 entries per landmark, 79 % of a new frame's features pass; place 1.12, 87 %
     assert paper_dup > 1.3 and place_dup < 1.2
     assert place_pass > paper_pass + 0.04
+
+
+def test_the_place_is_the_nearest_keyframe_by_the_features_range(make_mapper: MapperFactory,
+                                                                  world: CorridorWorld) -> None:
+    """Keyframes 0.5 m apart down a corridor see the same walls and verify with about the same
+    inliers, so the most inliers picks the keyframe nearest the robot (within 0.25 m) in only 5
+    of these 20 views; the features' angular sizes say which keyframe stood at the robot's range
+    to the scene (Localizer.nearest)."""
+    m = make_mapper()
+    build_corridor(m, world, [0.5 * k for k in range(13)])
+    rng = np.random.default_rng(7)
+    most_inliers = nearest = 0
+    for z in rng.uniform(0.3, 5.7, 20):
+        view = world.view(float(z), CAM_OTHER, rng, yaw=0.03)
+        res = m.localize(view.features, camera=CAM_OTHER)
+        best = m.localizer.localize(m.query(view.features, CAM_OTHER), m.n_vertices)[1]
+        assert res.ok and best is not None and best.best() is not None
+        nearest += abs(_z(m, res.vertex) - z) <= 0.25
+        most_inliers += abs(_z(m, best.best().vertex) - z) <= 0.25  # type: ignore[union-attr]
+    assert most_inliers <= 6 and nearest >= 10, (most_inliers, nearest)
