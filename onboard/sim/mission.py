@@ -53,6 +53,12 @@ from onboard.vision.mapping import Mapper
 #: mapping drives at this speed (m/s) and frame rate (Hz)
 MAPPING_SPEED = 0.25
 MAPPING_HZ = 5.0
+#: and turns at most this fast (rad/s), as a person mapping a plain corridor turns slowly at its
+#: corners. Measured (issue 12): at the robots' 1 rad/s a frame turned 10 deg from the one before,
+#: blurred by 6-12 px, and in the hard world the maps of the south-east and north-west corners
+#: broke in two (3 of 4, Create and P3-AT); at 0.4 rad/s (5 deg a frame at MAPPING_HZ) the
+#: south-east corner held for both, the north-west one still breaks on a blank stretch of wall
+MAPPING_TURN_RATE = 0.4
 #: simulated time limits
 MAPPING_MAX_S = 400.0
 NAVIGATION_MAX_S = 600.0
@@ -92,7 +98,7 @@ def build_map(world: World, cfg: Config, map_path: Path, route: list[tuple[float
     try:
         mapper = Mapper.open(map_path, rig.cfg)
         try:
-            teleop = RouteTeleop(rig, route[1:], MAPPING_SPEED, cfg.robot.max_turn_rate_rad_s)
+            teleop = RouteTeleop(rig, route[1:], MAPPING_SPEED, min(MAPPING_TURN_RATE, cfg.robot.max_turn_rate_rad_s))
             settings = LoopSettings(clock, simulated=True, max_seconds=MAPPING_MAX_S, runlog_path=runlog,
                                     on_status=loop_status(progress), cpu_scale=cpu_scale)
             with join_team(rig.cfg, mapper) as team:
