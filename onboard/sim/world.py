@@ -356,6 +356,8 @@ _HARD_FIXTURES = (
     # fire extinguishers on the central block, two each side
     ("extinguisher", (3.4, 1.8), (0.0, -1.0)), ("extinguisher", (7.9, 1.8), (0.0, -1.0)),
     ("extinguisher", (4.2, 3.7), (0.0, 1.0)), ("extinguisher", (8.6, 3.7), (0.0, 1.0)),
+    # and one by the north-west corner, on the outer wall the mapper faces as it turns there
+    ("extinguisher", (0.0, 4.0), (1.0, 0.0)),
     # closed doors: on the central block (a store room each side) and on the room wall
     ("door", (5.3, 1.8), (0.0, -1.0)), ("door", (9.3, 1.8), (0.0, -1.0)),
     ("door", (2.6, 3.7), (0.0, 1.0)), ("door", (6.3, 3.7), (0.0, 1.0)),
@@ -397,8 +399,8 @@ def default_world(seed: int = 0) -> World:
 def hard_world(seed: int = 0) -> World:
     """:func:`default_world`'s floor plan as hard as a real corridor (issue 12).
 
-    Plain painted walls with sparse detail; 15 fixtures of three kinds, each kind identical
-    everywhere (5 radiators, 4 fire extinguishers, 6 closed doors); 15 ceiling lamps. The
+    Plain painted walls with sparse detail; 16 fixtures of three kinds, each kind identical
+    everywhere (5 radiators, 5 fire extinguishers, 6 closed doors); 15 ceiling lamps. The
     navigating run sees :data:`HARD_NAVIGATION_LIGHTING` (the mapping run all lamps at gain 1).
     """
     walls, loop = _floor_plan()
