@@ -161,6 +161,12 @@ class KeyframeConfig:
                                               "verifies against the frame before it (a real view, not noise)")
     require_link: bool = spec(False, doc="paper rule: only insert frames similar to the last inserted vertex")
     max_edge_candidates: int = spec(10, lo=1, hi=1000, doc="top-voted vertices verified for edges on insert")
+    # issue 12: in the hard world's Create map identical radiators 10.5 m apart verified a 15-inlier
+    # edge, and 30 of 100 random plans took it (the servo cannot drive it)
+    odometry_gate_m: float = spec(5.0, lo=0.0, hi=10000.0,
+                                  doc="no edge between keyframes of one mapping run that odometry puts farther apart "
+                                      "than this plus odometry_drift times the distance driven between them; 0 = off")
+    odometry_drift: float = spec(0.1, lo=0.0, hi=10.0, doc="odometry's position error per metre driven")
 
 
 @dataclass(frozen=True)

@@ -19,7 +19,10 @@ repeat in no other frame, and without the check every such frame became an isola
 that splits later votes. With ``require_link`` it must also be similar (>= ``min_inliers``) to
 the last inserted vertex, the paper's literal rule; without it a frame similar to nothing
 starts a new part of the map (a new place, or a kidnap).
-Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers.
+Edges go to every verified vertex among the ``max_edge_candidates`` best-voted, weight = inliers,
+except to a keyframe of the same mapping run that odometry puts too far away to be this place
+(``odometry_gate_m`` plus ``odometry_drift`` times the distance driven since it): identical
+fixtures at two places verify as one (issue 12), and odometry tells them apart within its drift.
 """
 
 from __future__ import annotations
@@ -120,6 +123,11 @@ class Mapper:
         self.previous_peak = 0
         #: the frame process() saw last (a new place must verify against it)
         self.previous: Query | None = None
+        #: odometry in this session: the last pose process() was given, the distance driven
+        #: since the first, and that distance when each keyframe of this session was inserted
+        self.last_pose: VertexPose | None = None
+        self.odometer = 0.0
+        self.driven_at: dict[int, float] = {}
         self._extractor: FeatureExtractor | None = None
         self._cache: OrderedDict[int, VertexFeatures] = OrderedDict()
         self._cache_lock = threading.Lock()
@@ -238,10 +246,11 @@ class Mapper:
         q = self.query(frame, camera)
         res, ev = self.localizer.localize(q, self.n_vertices)
         previous, self.previous = self.previous, q
+        self._drive_to(pose)
         if res.status == "no_features" or len(q) < self.vision.keyframe.min_features:
             return res
         if ev is None:  # empty map: the first keyframe
-            return self._insert(q, source, None, _picture(frame, image), res.status, pose=pose)
+            return self._insert_keyframe(q, source, None, _picture(frame, image), res.status, pose)
         kf = self.vision.keyframe
         max_shared = self._max_shared()
         self.tracked_peak = max(self.tracked_peak, res.inliers)
@@ -259,7 +268,35 @@ class Mapper:
                 return res
             if link.inliers > kf.max_shared_features:
                 return result_from(ev, self.params.min_inliers)
-        return self._insert(q, source, ev, _picture(frame, image), res.status, pose=pose)
+        return self._insert_keyframe(q, source, ev, _picture(frame, image), res.status, pose)
+
+    def _insert_keyframe(self, q: Query, source: str, ev: Evidence | None, picture: NDArray[np.uint8] | None,
+                         status: str, pose: VertexPose | None) -> LocalizeResult:
+        """Insert a frame of this session's mapping run, and note the distance driven when it was taken."""
+        res = self._insert(q, source, ev, picture, status, pose=pose)
+        if pose is not None and res.vertex is not None:
+            self.driven_at[res.vertex] = self.odometer
+        return res
+
+    def _drive_to(self, pose: VertexPose | None) -> None:
+        """Count the distance odometry says the robot drove since the last pose it gave."""
+        last = self.last_pose
+        if pose is not None and last is not None and last.frame == pose.frame:
+            self.odometer += float(np.hypot(pose.x - last.x, pose.y - last.y))
+        if pose is not None:
+            self.last_pose = pose
+
+    def _odometry_allows(self, vertex: int, pose: VertexPose | None) -> bool:
+        """Whether an edge from the keyframe at ``pose`` to ``vertex`` fits odometry: always, unless
+        both are keyframes of this session's run and lie farther apart than the gate
+        (``odometry_gate_m`` + ``odometry_drift`` x the distance driven between them)."""
+        kf = self.vision.keyframe
+        there = self.vertices[vertex].pose
+        if kf.odometry_gate_m <= 0 or pose is None or there is None or there.frame != pose.frame \
+                or vertex not in self.driven_at:
+            return True
+        driven = self.odometer - self.driven_at[vertex]
+        return bool(np.hypot(pose.x - there.x, pose.y - there.y) <= kf.odometry_gate_m + kf.odometry_drift * driven)
 
     def _max_shared(self) -> float:
         """The inliers above which a frame adds nothing: ``max_shared_features``, or less when the
@@ -308,8 +345,8 @@ class Mapper:
         edges: list[tuple[int, int]] = []
         if ev is not None:
             self.localizer.verify_candidates(ev, self.vision.keyframe.max_edge_candidates, exhaustive=True)
-            edges = sorted(((v.vertex, v.inliers) for v in ev.verified.values() if v.accepted),
-                           key=lambda e: -e[1])
+            edges = sorted(((v.vertex, v.inliers) for v in ev.verified.values()
+                            if v.accepted and self._odometry_allows(v.vertex, pose)), key=lambda e: -e[1])
         new_mask = np.ones(n, bool)
         new_mask[matched_q] = False
         new_q = np.flatnonzero(new_mask)
