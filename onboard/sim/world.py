@@ -353,6 +353,8 @@ _HARD_FIXTURES = (
     ("radiator", (2.6, 0.0), (0.0, 1.0)), ("radiator", (6.2, 0.0), (0.0, 1.0)),
     ("radiator", (9.6, 0.0), (0.0, 1.0)), ("radiator", (0.0, 2.8), (1.0, 0.0)),
     ("radiator", (12.0, 2.6), (-1.0, 0.0)),
+    # and one on the wall the east corridor ends at
+    ("radiator", (11.25, 5.5), (0.0, -1.0)),
     # fire extinguishers on the central block, two each side
     ("extinguisher", (3.4, 1.8), (0.0, -1.0)), ("extinguisher", (7.9, 1.8), (0.0, -1.0)),
     ("extinguisher", (4.2, 3.7), (0.0, 1.0)), ("extinguisher", (8.6, 3.7), (0.0, 1.0)),
@@ -399,8 +401,8 @@ def default_world(seed: int = 0) -> World:
 def hard_world(seed: int = 0) -> World:
     """:func:`default_world`'s floor plan as hard as a real corridor (issue 12).
 
-    Plain painted walls with sparse detail; 16 fixtures of three kinds, each kind identical
-    everywhere (5 radiators, 5 fire extinguishers, 6 closed doors); 15 ceiling lamps. The
+    Plain painted walls with sparse detail; 17 fixtures of three kinds, each kind identical
+    everywhere (6 radiators, 5 fire extinguishers, 6 closed doors); 15 ceiling lamps. The
     navigating run sees :data:`HARD_NAVIGATION_LIGHTING` (the mapping run all lamps at gain 1).
     """
     walls, loop = _floor_plan()
