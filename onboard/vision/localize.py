@@ -17,6 +17,11 @@ keyframes of one landmark, or the place rule's competitors veto its matches), th
 against the vertex's own appearances by the ratio test, verified the same way (issue 12; the
 exhaustive reference of ``bench recall`` is this test against every frame).
 
+A place is ``ambiguous`` when a view elsewhere in the map (more than :data:`ALIAS_HOPS` graph
+edges away) verifies nearly as well (:data:`ALIAS_SHARE`), if only on a small patch: the twin of
+an identical fixture, and the robot looks on rather than drive off from the wrong one
+(:meth:`Localizer.twin`).
+
 The robot's place is the nearest verified view (:meth:`Localizer.nearest`): keyframes along a
 route are ~0.5 m apart and look at the same walls, so the best-voted one of two neighbours is as
 often the one behind as the one at the robot. A monocular E has no scale, but the features do:
@@ -61,6 +66,16 @@ ACCEPTED = ("ok", "no_baseline")
 #: (no range change), was picked 1.4 m off without the share
 NEAR_SHARE = 0.5
 NEAR_MARGIN = 0.05
+#: perceptual aliasing: a building repeats its fixtures (doors, radiators, extinguishers along a
+#: wall), and a view of one verifies at its twin as well. A place is refused as ``ambiguous`` when
+#: a view farther than ALIAS_HOPS edges from it in the graph verifies with ALIAS_SHARE of its
+#: inliers, even on a patch too small to tell a place (:meth:`Localizer.twin`). Measured in the
+#: hard world (issue 12): a Create facing a way the P3-AT never mapped verified keyframes 3.8 m
+#: apart with 20 and 17 inliers, and was sent 4 m off; random-pose P3-AT views in the Create's
+#: map (100, seed 1), places navigation accepts: 5 wrong of 43 -> 3 of 41, the 38 right kept.
+#: Default world (150 views): none refused
+ALIAS_SHARE = 0.7
+ALIAS_HOPS = 3
 #: RANSAC finds an E for pairs that are not two views of one scene too, and the more pairs the
 #: more inliers: measured on random pixel pairs at 320x240 (40 seeds each), its best E explained
 #: at most 12, 15, 18, 23, 22, 27, 31 of 100, 200, 300, 400, 600, 800, 1200 pairs (1.2 sqrt(n) at
@@ -167,11 +182,11 @@ class LocalizeResult:
     """Where a frame is in the map, or why not; and what the mapping step did with it.
 
     ``status``: ``ok`` or the reason localization failed (``no_features``, ``empty_map``,
-    ``too_few_matches``, ``votes_split``, ``ransac_failed``, ``object_only``). ``vertex`` is the robot's place:
-    the accepted vertex, or the vertex just inserted (``inserted``; paper IV-B: "the added vertex
-    is then returned as robot's current location"), else None. ``verified_vertex`` is the
-    existing vertex the pairs and ``two_view`` (E, epipoles, R, t) refer to: the controller's
-    actual view is the query (a), the desired view the vertex (b).
+    ``too_few_matches``, ``votes_split``, ``ransac_failed``, ``object_only``, ``ambiguous``).
+    ``vertex`` is the robot's place: the accepted vertex, or the vertex just inserted
+    (``inserted``; paper IV-B: "the added vertex is then returned as robot's current location"),
+    else None. ``verified_vertex`` is the existing vertex the pairs and ``two_view`` (E, epipoles,
+    R, t) refer to: the controller's actual view is the query (a), the desired view the vertex (b).
     """
 
     status: str
@@ -304,10 +319,29 @@ class Localizer:
         other = min(near, key=off)
         return other if off(other) <= off(best) - NEAR_MARGIN else best
 
+    def twin(self, ev: Evidence, best: Verification,
+             neighbours_of: Callable[[int], Iterable[int]]) -> Verification | None:
+        """A view of another place that verifies with :data:`ALIAS_SHARE` of ``best``'s inliers
+        (whatever their spread: the fixture alone is the twin), or None: the first of the verified
+        candidates, then of the top ``max_candidates`` voted ones with votes enough, that lies more
+        than :data:`ALIAS_HOPS` graph edges from ``best``."""
+        near = within_hops(best.vertex, ALIAS_HOPS, neighbours_of)
+        share = ALIAS_SHARE * best.inliers
+        enough = max(self.params.min_inliers, share)
+        voted = [int(v) for v in ev.order[:self.max_candidates] if ev.counts[v] >= enough]
+        for v in dict.fromkeys([*ev.verified, *voted]):
+            if v in near:
+                continue
+            ver = ev.verified.get(v) or self.verify(ev, v)
+            if ver.geometric and ver.inliers >= share:
+                return ver
+        return None
+
     def localize(self, query: Query, n_vertices: int, refine: bool = False,
                  neighbours_of: Callable[[int], Iterable[int]] | None = None) -> tuple[LocalizeResult, Evidence | None]:
         """Vote, verify the top ``max_candidates``, accept the most inliers (>= min_inliers); with
-        ``neighbours_of`` (the appearance graph's), the nearest verified view (:meth:`nearest`)."""
+        ``neighbours_of`` (the appearance graph's), refuse an ``ambiguous`` place (:meth:`twin`),
+        else take the nearest verified view (:meth:`nearest`)."""
         n = len(query)
         if n == 0:
             return LocalizeResult("no_features", None), None
@@ -318,6 +352,9 @@ class Localizer:
         if ev.best() is None:
             for v in ev.order[:self.direct_candidates]:
                 self.verify_direct(ev, int(v))
+        best = ev.best()
+        if neighbours_of is not None and best is not None and self.twin(ev, best, neighbours_of) is not None:
+            return result_from(ev, self.params.min_inliers, ambiguous=True), ev
         chosen = self.nearest(ev, neighbours_of) if neighbours_of is not None else None
         res = result_from(ev, self.params.min_inliers, chosen=chosen)
         if refine and res.ok and res.two_view is not None and res.two_view.status == "ok":
@@ -327,6 +364,15 @@ class Localizer:
             if tv.status == "ok":
                 res = replace(res, two_view=tv, inliers=tv.inliers, inlier_mask=tv.inlier_mask)
         return res, ev
+
+
+def within_hops(vertex: int, hops: int, neighbours_of: Callable[[int], Iterable[int]]) -> set[int]:
+    """The vertices at most ``hops`` graph edges from ``vertex`` (itself included)."""
+    seen, frontier = {vertex}, [vertex]
+    for _ in range(hops):
+        frontier = [n for v in frontier for n in neighbours_of(v) if n not in seen]
+        seen.update(frontier)
+    return seen
 
 
 def range_log(query: Query, ver: Verification, vertex: VertexAppearances) -> float:
@@ -364,15 +410,18 @@ def views_agree(a: Query, b: Query, params: RansacParams, ratio: float) -> bool:
 
 
 def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
-                edges: tuple[tuple[int, int], ...] = (), chosen: Verification | None = None) -> LocalizeResult:
+                edges: tuple[tuple[int, int], ...] = (), chosen: Verification | None = None,
+                ambiguous: bool = False) -> LocalizeResult:
     """Summarize the evidence: the accepted vertex (``chosen``, default the most inliers) and its
-    pairs, or the failure reason."""
+    pairs, or the failure reason (``ambiguous``: two places verified, :meth:`Localizer.twin`)."""
     top_votes = int(ev.counts[ev.order[0]]) if len(ev.order) else 0
     cands = tuple(Candidate(v.vertex, v.votes, v.inliers, v.two_view.status)
                   for v in sorted(ev.verified.values(), key=lambda v: -v.votes))
     common = {"n_features": len(ev.query), "matched": len(ev.matches), "candidates": cands,
               "inserted": inserted, "edges": edges}
     best = chosen or ev.best()
+    if ambiguous:
+        return LocalizeResult("ambiguous", vertex, top_votes, 0, **common)  # type: ignore[arg-type]
     if best is None:
         if len(ev.matches) < min_inliers:
             status = "too_few_matches"
