@@ -15,6 +15,7 @@ BENCH_MODULES = (
     "onboard.cli.bench_perception_cmd",
     "onboard.cli.bench_loop_cmd",
     "onboard.cli.bench_recall_cmd",
+    "onboard.cli.bench_places_cmd",
 )
 
 
