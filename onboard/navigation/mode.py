@@ -54,7 +54,7 @@ from onboard.perception import FeatureMarks, Perception, View
 from onboard.perception_worker import Job, PerceptionWorker
 from onboard.robot import Robot, drive, odometry_record
 from onboard.runlog import TickRecord
-from onboard.vision.localize import ACCEPTED, Query
+from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
 
 log = logging.getLogger(__name__)
@@ -143,10 +143,8 @@ class NavigationMode:
         if res.ok and res.vertex is not None:
             return res.vertex
         if res.status == "ambiguous":  # inserted, it would link the two places as one
-            places = ", ".join(str(c.vertex) for c in res.candidates
-                               if c.status in ACCEPTED and c.inliers >= self.mapper.vision.min_inliers)
             raise PlanningError(f"the goal image ({self.goal_label}) looks like several places of the map (vertices "
-                                f"{places}): show a view with more of the place around it")
+                                f"{', '.join(map(str, res.places))}): show a view with more of the place around it")
         if self.mapper.store.readonly:
             raise PlanningError(f"the goal image ({self.goal_label}) is not in the map ({res.status}) and the "
                                 f"map is read-only, so it cannot be inserted")

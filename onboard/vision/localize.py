@@ -203,6 +203,7 @@ class LocalizeResult:
     matched: int = 0
     candidates: tuple[Candidate, ...] = ()
     edges: tuple[tuple[int, int], ...] = ()  # (vertex, inliers) of the edges a new vertex got
+    places: tuple[int, ...] = ()  # ambiguous: the vertices of the places that verified (Localizer.twin)
 
     @property
     def ok(self) -> bool:
@@ -353,8 +354,9 @@ class Localizer:
             for v in ev.order[:self.direct_candidates]:
                 self.verify_direct(ev, int(v))
         best = ev.best()
-        if neighbours_of is not None and best is not None and self.twin(ev, best, neighbours_of) is not None:
-            return result_from(ev, self.params.min_inliers, ambiguous=True), ev
+        twin = self.twin(ev, best, neighbours_of) if neighbours_of is not None and best is not None else None
+        if best is not None and twin is not None:
+            return result_from(ev, self.params.min_inliers, places=(best.vertex, twin.vertex)), ev
         chosen = self.nearest(ev, neighbours_of) if neighbours_of is not None else None
         res = result_from(ev, self.params.min_inliers, chosen=chosen)
         if refine and res.ok and res.two_view is not None and res.two_view.status == "ok":
@@ -411,17 +413,17 @@ def views_agree(a: Query, b: Query, params: RansacParams, ratio: float) -> bool:
 
 def result_from(ev: Evidence, min_inliers: int, *, vertex: int | None = None, inserted: bool = False,
                 edges: tuple[tuple[int, int], ...] = (), chosen: Verification | None = None,
-                ambiguous: bool = False) -> LocalizeResult:
+                places: tuple[int, ...] = ()) -> LocalizeResult:
     """Summarize the evidence: the accepted vertex (``chosen``, default the most inliers) and its
-    pairs, or the failure reason (``ambiguous``: two places verified, :meth:`Localizer.twin`)."""
+    pairs, or the failure reason (``ambiguous`` when ``places`` verified, :meth:`Localizer.twin`)."""
     top_votes = int(ev.counts[ev.order[0]]) if len(ev.order) else 0
     cands = tuple(Candidate(v.vertex, v.votes, v.inliers, v.two_view.status)
                   for v in sorted(ev.verified.values(), key=lambda v: -v.votes))
     common = {"n_features": len(ev.query), "matched": len(ev.matches), "candidates": cands,
               "inserted": inserted, "edges": edges}
     best = chosen or ev.best()
-    if ambiguous:
-        return LocalizeResult("ambiguous", vertex, top_votes, 0, **common)  # type: ignore[arg-type]
+    if places:
+        return LocalizeResult("ambiguous", vertex, top_votes, 0, places=places, **common)  # type: ignore[arg-type]
     if best is None:
         if len(ev.matches) < min_inliers:
             status = "too_few_matches"

@@ -280,11 +280,11 @@ class Mapper:
 
     def _drive_to(self, pose: VertexPose | None) -> None:
         """Count the distance odometry says the robot drove since the last pose it gave."""
-        last = self.last_pose
-        if pose is not None and last is not None and last.frame == pose.frame:
+        if pose is None:
+            return
+        last, self.last_pose = self.last_pose, pose
+        if last is not None and last.frame == pose.frame:
             self.odometer += float(np.hypot(pose.x - last.x, pose.y - last.y))
-        if pose is not None:
-            self.last_pose = pose
 
     def _odometry_allows(self, vertex: int, pose: VertexPose | None) -> bool:
         """Whether an edge from the keyframe at ``pose`` to ``vertex`` fits odometry: always, unless
