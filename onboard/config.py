@@ -192,6 +192,16 @@ class VisionConfig:
     direct_candidates: int = spec(3, lo=0, hi=100,
                                   doc="when none verifies, the best-voted this many are matched image to image "
                                       "(ratio test on the vertex's own features) and verified; 0 = off")
+    # measured (issue 12, hard world, the other robot's views at 100 random poses in each robot's
+    # map, bench places' draw): 10 of the 11 wrong places were direct matches of vertices with 2-5
+    # votes (two looked at: the top corridor seen facing east, which no keyframe does, sent to the
+    # bottom corridor's look-alike), as were 6 of the 58 right ones; with 6: wrong 9 -> 1 and
+    # 2 -> 0, right 24 -> 21 and 34 -> 31;
+    # bench recall unchanged (precision and recall 1.00 on all 10 real sets)
+    min_direct_votes: int = spec(6, lo=0, hi=100000,
+                                 doc="a vertex is matched image to image only with this many votes from the whole "
+                                     "map's matching: fewer, and the match rests on features the map holds at "
+                                     "several places (an identical fixture), which one view's ratio test passes")
     # measured (issue 12): no change on the real sets of bench recall; in bench perception's rendered
     # corridor it localized 39 of 60 held-out frames against 51 without, so it stays off
     pool_votes: bool = spec(False, doc="rank candidates by the votes of the vertex and its graph neighbours "
@@ -223,7 +233,11 @@ class ControlConfig:
     min_matches: int = spec(12, lo=8, hi=10000, doc="fewer matches = view lost: sweep, then relocalize")
     plan_min_inliers: int = spec(50, lo=0, hi=100000,
                                  doc="plan over edges this strong (weaker ones only if the goal needs them); 0 = paper")
-    lost_ticks: int = spec(3, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
+    # measured (issue 12, hard world, 8 missions on the same maps): a marginal view of a corner's
+    # keyframe verifies on one frame in 3-6 with the robot still (noise, auto-exposure), and with 3
+    # the servo lost it, the sweep found it and lost it again for minutes; with 6: 4/8 missions
+    # against 2/8, none lost that 3 reached
+    lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
     filter_alpha: float = spec(0.3, lo=0.01, hi=1.0, doc="EMA weight of each new epipole sample; 1 = no filter")
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")
     hold_camera_stage1: bool = spec(True, doc="stage 1 pans against the turn so the view stays (paper: false)")

@@ -15,7 +15,10 @@ When no voted candidate verifies (the votes of a sparse place split between the 
 keyframes of one landmark, or the place rule's competitors veto its matches), the
 ``direct_candidates`` best-voted vertices are matched image to image: the query's features
 against the vertex's own appearances by the ratio test, verified the same way (issue 12; the
-exhaustive reference of ``bench recall`` is this test against every frame).
+exhaustive reference of ``bench recall`` is this test against every frame), those with
+``min_direct_votes`` votes or more: a vertex the whole map's matching gives fewer is matched
+on features the map holds at several places (the ratio test against the DB rejects a fixture's
+features when its twin holds them too, one view's ratio test does not).
 
 A place is ``ambiguous`` when a view elsewhere in the map (more than :data:`ALIAS_HOPS` graph
 edges away) verifies nearly as well (:data:`ALIAS_SHARE`), if only on a small patch: the twin of
@@ -237,7 +240,7 @@ class Localizer:
     def __init__(self, db: FeatureDB, focal_of: Callable[[int], float], params: RansacParams,
                  max_candidates: int = 3, pool_votes: bool = False, *,
                  appearances_of: Callable[[int], VertexAppearances] | None = None, direct_candidates: int = 0,
-                 ratio: float = 0.8, min_spread: float = 0.0) -> None:
+                 min_direct_votes: int = 0, ratio: float = 0.8, min_spread: float = 0.0) -> None:
         self.db = db
         self.focal_of = focal_of
         self.params = params
@@ -245,6 +248,7 @@ class Localizer:
         self.pool_votes = pool_votes
         self.appearances_of = appearances_of
         self.direct_candidates = direct_candidates if appearances_of is not None else 0
+        self.min_direct_votes = min_direct_votes
         self.ratio = ratio
         self.min_spread = min_spread
 
@@ -352,7 +356,8 @@ class Localizer:
         self.verify_candidates(ev, self.max_candidates)
         if ev.best() is None:
             for v in ev.order[:self.direct_candidates]:
-                self.verify_direct(ev, int(v))
+                if ev.counts[v] >= self.min_direct_votes:
+                    self.verify_direct(ev, int(v))
         best = ev.best()
         twin = self.twin(ev, best, neighbours_of) if neighbours_of is not None and best is not None else None
         if best is not None and twin is not None:

@@ -114,7 +114,8 @@ class Mapper:
         self._focal: list[float] = []
         self.localizer = Localizer(self.db, self._focal.__getitem__, self.params, self.vision.max_candidates,
                                    self.vision.pool_votes, appearances_of=self.features_of,
-                                   direct_candidates=self.vision.direct_candidates, ratio=self.vision.ratio,
+                                   direct_candidates=self.vision.direct_candidates,
+                                   min_direct_votes=self.vision.min_direct_votes, ratio=self.vision.ratio,
                                    min_spread=self.vision.min_inlier_spread)
         self.last_inserted: int | None = None
         #: the most inliers a frame verified since the last insertion (the keyframe's tracked overlap),

@@ -282,10 +282,11 @@ def test_view_lost_in_stage_2_exhausted_sweep_relocalizes_and_replans_to_the_goa
 
 def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_starts_over(
         corridor: Corridor, reference: Run, tmp_path: Path) -> None:
-    """Covered for four frames of stage 4 (at the goal): lost, found again at the sweep's first angle
-    (the camera has not moved), the servo runs its stages again from stage 1 and ends at the goal."""
+    """Covered for one frame more than control.lost_ticks in stage 4 (at the goal): lost, found again
+    at the sweep's first angle (the camera has not moved), the servo runs its stages again from
+    stage 1 and ends at the goal."""
     first = entered(reference, "4") + 1
-    run = navigate(corridor, tmp_path, occlusions=[cover(reference, first, 4)])
+    run = navigate(corridor, tmp_path, occlusions=[cover(reference, first, corridor.cfg.control.lost_ticks + 1)])
     ticks = run.log.ticks
     k = lost_in(run, first, "4", corridor.cfg.control.lost_ticks)
     f = run.first("found")
@@ -396,3 +397,35 @@ def test_stage3_losing_an_intermediate_waypoints_line_passes_it_when_the_next_ve
     first = realigns[0]
     assert [t.record.event for t in ticks[first + 1:first + 3]].count("skip") == 1, phases(ticks[first:first + 10])
     assert run.outcome.skipped >= 2 and run.outcome.replans == 0
+
+
+# --------------------------------------------------------------------------------------------
+# a marginal view
+
+
+def flicker(run: Run, first: int, period: int, until_s: float = MAX_S) -> list[tuple[float, float]]:
+    """Windows that cover the lens from tick ``first`` of ``run`` on, but for one tick in ``period``
+    (a marginal view: it verifies on one frame and fails on the next ones), until ``until_s``."""
+    t0, dt = run.log.ticks[first].t, run.log.ticks[1].t - run.log.ticks[0].t
+    n = int((until_s - t0) / (period * dt)) + 1
+    return [(t0 + (period * j + 1 - 0.5) * dt, t0 + (period * j + period - 1 + 0.5) * dt) for j in range(n)]
+
+
+def test_a_view_seen_on_one_frame_in_four_is_followed_to_the_goal_without_a_sweep(
+        corridor: Corridor, reference: Run, tmp_path: Path) -> None:
+    """From stage 1's third frame on, the lens is clear one frame in four (a marginal view, as at
+    the hard world's corners, where one frame in 3-6 verifies with the robot still): the servo
+    holds the robot on the three unusable frames (fewer than control.lost_ticks) and steers on the
+    fourth, to the goal, never declaring the view lost (a slow stage may time out and re-plan).
+    With lost_ticks at 3, the old value, the same view is lost, swept for and found again and again."""
+    period = 4
+    assert corridor.cfg.control.lost_ticks >= period
+    occlusions = flicker(reference, entered(reference, "1") + 2, period)
+    run = navigate(corridor, tmp_path / "held", occlusions=occlusions)
+    assert "sweep" not in run.events and run.outcome.sweeps == 0
+    assert {"1", "2", "3", "4"} <= set(phases(run.log.ticks))
+    reached_the_goal(run, corridor)
+    control = dataclasses.replace(corridor.cfg.control, lost_ticks=period - 1)
+    flapping = navigate(corridor, tmp_path / "flapping", occlusions=occlusions,
+                        cfg=dataclasses.replace(corridor.cfg, control=control))
+    assert flapping.events.count("sweep") >= 3 and flapping.events.count("found") >= 3
