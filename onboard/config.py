@@ -233,10 +233,10 @@ class ControlConfig:
     min_matches: int = spec(12, lo=8, hi=10000, doc="fewer matches = view lost: sweep, then relocalize")
     plan_min_inliers: int = spec(50, lo=0, hi=100000,
                                  doc="plan over edges this strong (weaker ones only if the goal needs them); 0 = paper")
-    # measured (issue 12, hard world, 8 missions on the same maps): a marginal view of a corner's
-    # keyframe verifies on one frame in 3-6 with the robot still (noise, auto-exposure), and with 3
-    # the servo lost it, the sweep found it and lost it again for minutes; with 6: 4/8 missions
-    # against 2/8, none lost that 3 reached
+    # measured (issue 12, hard world, 8 missions on the same maps): in a traced mission a waypoint's
+    # marginal view verified on one frame in 3-6 with the robot still (noise, auto-exposure), and
+    # with 3 the servo lost it, the sweep found it and lost it again for a minute; with 6: 4/8
+    # missions against 2/8, none lost that 3 reached
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
     filter_alpha: float = spec(0.3, lo=0.01, hi=1.0, doc="EMA weight of each new epipole sample; 1 = no filter")
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")

@@ -20,13 +20,12 @@ from typing import Any
 import numpy as np
 
 from onboard.navigation.route import turned_away
-from onboard.sim.camera_effects import expose, run_conditions, steady_gain
+from onboard.sim.camera_effects import still_image
 from onboard.sim.groundtruth import is_wrong_place, pose_error
 from onboard.sim.mission import map_world, navigator_start
 from onboard.sim.pose import camera_pose
-from onboard.sim.render import radiance, render
 from onboard.sim.robots import robot_config
-from onboard.sim.world import Lighting, make_world
+from onboard.sim.world import make_world
 from onboard.vision.camera import CameraModel
 from onboard.vision.mapping import Mapper
 
@@ -41,7 +40,6 @@ def run(world_name: str, mapper_kind: str, *, queries: int, seed: int,
     world = make_world(world_name, 0)
     cfg = robot_config(navigator_kind)
     camera = CameraModel.from_config(cfg.camera)
-    lighting, effects = run_conditions(world, navigating=True)
     rng = np.random.default_rng(seed)
     statuses: Counter[str] = Counter()
     right, wrong, turned = 0, [], 0
@@ -52,12 +50,7 @@ def run(world_name: str, mapper_kind: str, *, queries: int, seed: int,
                 start = navigator_start(world, rng, built.route, cfg.sim.robot_radius_m)
                 pose = camera_pose(start.x, start.y, start.theta, cfg.camera.mount,
                                    float(rng.uniform(-PAN_RAD, PAN_RAD)))
-                if effects is None:
-                    image = render(world, camera, pose)
-                else:
-                    scene = radiance(world, camera, pose, lighting or Lighting())
-                    image = expose(scene, steady_gain(scene, effects), effects, np.random.default_rng([seed, k]))
-                res = mapper.localize(image, camera)
+                res = mapper.localize(still_image(world, camera, pose, [seed, k], navigating=True), camera)
                 statuses[res.status] += 1
                 if not res.ok or res.vertex is None:
                     continue

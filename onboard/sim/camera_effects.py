@@ -18,6 +18,7 @@ the image a cheap webcam delivers:
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -132,10 +133,12 @@ def run_conditions(world: World, navigating: bool) -> tuple[Lighting | None, Cam
     return (navigation_lighting(world) if navigating else Lighting()), WEBCAM
 
 
-def still_image(world: World, camera: CameraModel, pose: CameraPose, seed: int) -> U8:
-    """A photo from ``pose`` by the mapping run's camera: in a world with lamps through
-    :data:`WEBCAM` at its settled exposure, standing still; in others the plain render."""
-    lighting, effects = run_conditions(world, navigating=False)
+def still_image(world: World, camera: CameraModel, pose: CameraPose, seed: int | Sequence[int], *,
+                navigating: bool = False) -> U8:
+    """A photo from ``pose`` by the mapping run's camera (``navigating``: the navigating run's,
+    under its lighting): in a world with lamps through :data:`WEBCAM` at its settled exposure,
+    standing still; in others the plain render. ``seed``: the sensor noise's."""
+    lighting, effects = run_conditions(world, navigating=navigating)
     if effects is None:
         return render(world, camera, pose)
     scene = radiance(world, camera, pose, lighting or Lighting())

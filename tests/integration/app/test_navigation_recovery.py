@@ -413,8 +413,8 @@ def flicker(run: Run, first: int, period: int, until_s: float = MAX_S) -> list[t
 
 def test_a_view_seen_on_one_frame_in_four_is_followed_to_the_goal_without_a_sweep(
         corridor: Corridor, reference: Run, tmp_path: Path) -> None:
-    """From stage 1's third frame on, the lens is clear one frame in four (a marginal view, as at
-    the hard world's corners, where one frame in 3-6 verifies with the robot still): the servo
+    """From stage 1's third frame on, the lens is clear one frame in four (a marginal view, as in a
+    traced hard-world mission, where one frame in 3-6 verified with the robot still): the servo
     holds the robot on the three unusable frames (fewer than control.lost_ticks) and steers on the
     fourth, to the goal, never declaring the view lost (a slow stage may time out and re-plan).
     With lost_ticks at 3, the old value, the same view is lost, swept for and found again and again."""

@@ -21,11 +21,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from onboard.sim.camera_effects import expose, run_conditions, steady_gain
+from onboard.sim.camera_effects import still_image
 from onboard.sim.groundtruth import pose_error
 from onboard.sim.mission import ROUTE_SPACING_M, build_map
 from onboard.sim.pose import CameraPose, camera_pose
-from onboard.sim.render import radiance
 from onboard.sim.robots import robot_config
 from onboard.sim.world import hard_world
 from onboard.vision.camera import CameraModel
@@ -54,12 +53,9 @@ def localize(path: Path, min_direct_votes: int) -> tuple[LocalizeResult, CameraP
     base = robot_config("p3at")
     cfg = dataclasses.replace(base, vision=dataclasses.replace(base.vision, min_direct_votes=min_direct_votes))
     camera = CameraModel.from_config(cfg.camera)
-    lighting, effects = run_conditions(world, navigating=True)
-    assert lighting is not None and effects is not None
     x, y, heading = QUERY
     pose = camera_pose(x, y, math.radians(heading), cfg.camera.mount)
-    scene = radiance(world, camera, pose, lighting)
-    image = expose(scene, steady_gain(scene, effects), effects, np.random.default_rng(27))
+    image = still_image(world, camera, pose, 27, navigating=True)
     with Mapper.open(path, cfg, readonly=True, create=False) as m:
         res, ev = m.localizer.localize(m.query(image, camera), m.n_vertices, False, m.graph.neighbours)
     assert ev is not None
