@@ -238,6 +238,12 @@ class ControlConfig:
     # with 3 the servo lost it, the sweep found it and lost it again for a minute; with 6: 4/8
     # missions against 2/8, none lost that 3 reached
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
+    # issue 12, the hard campaign's 8 missions on fixed maps: 3 timed out at a corner the other
+    # camera sees poorly (8-24 inliers standing at its keyframes); hopping through it, 6/8 against
+    # 4/8. Only 1 m was tried: the corner's unfollowable stretches are 0.1-0.7 m long
+    hop_max_m: float = spec(1.0, lo=0.0, hi=10.0,
+                            doc="a waypoint the servo cannot find or converge on is driven to by odometry when "
+                                "the mapping run put it within this of the last waypoint reached; 0 = re-plan")
     filter_alpha: float = spec(0.3, lo=0.01, hi=1.0, doc="EMA weight of each new epipole sample; 1 = no filter")
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")
     hold_camera_stage1: bool = spec(True, doc="stage 1 pans against the turn so the view stays (paper: false)")

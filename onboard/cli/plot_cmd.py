@@ -99,9 +99,9 @@ def _keyframes(log: RunLog, t: list[float]) -> list[tuple[float, TickEntry]]:
 # time panels ----------------------------------------------------------------------------------
 
 #: the stage axis, bottom to top: navigation phases, the four servo stages (paper III-B), the end
-_STAGES = ("localize", "sweep", "turn", "back_off", "1", "2", "3", "4", "done", "failed")
+_STAGES = ("localize", "sweep", "turn", "back_off", "hop", "1", "2", "3", "4", "done", "failed")
 _STAGE_NAMES = {"1": "1 rotate robot", "2": "2 align camera", "3": "3 translate", "4": "4 align robot",
-                "back_off": "back off"}
+                "back_off": "back off", "hop": "hop (odometry)"}
 
 
 def _stage_panel(ax: Any, log: RunLog, t: list[float]) -> None:

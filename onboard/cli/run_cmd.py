@@ -227,7 +227,7 @@ def _report(args: argparse.Namespace, result: RunResult, map_path: Path) -> int:
         "stages_ms": {k: dataclasses.asdict(v) for k, v in rep.stages.items()},
     }
     if nav is not None:
-        doc.update(waypoints=nav.waypoints, replans=nav.replans, sweeps=nav.sweeps, path=nav.path)
+        doc.update(waypoints=nav.waypoints, replans=nav.replans, sweeps=nav.sweeps, hops=nav.hops, path=nav.path)
     if args.json:
         emit_json(doc)
     else:

@@ -33,3 +33,10 @@ def relative_pose(origin: Pose2D, pose: Pose2D) -> Pose2D:
     c, s = math.cos(origin.theta), math.sin(origin.theta)
     dx, dy = pose.x - origin.x, pose.y - origin.y
     return Pose2D(c * dx + s * dy, -s * dx + c * dy, wrap_angle(pose.theta - origin.theta))
+
+
+def compose_pose(origin: Pose2D, relative: Pose2D) -> Pose2D:
+    """The pose that is ``relative`` in the frame of ``origin`` (the inverse of :func:`relative_pose`)."""
+    c, s = math.cos(origin.theta), math.sin(origin.theta)
+    return Pose2D(origin.x + c * relative.x - s * relative.y, origin.y + s * relative.x + c * relative.y,
+                  wrap_angle(origin.theta + relative.theta))

@@ -8,7 +8,9 @@ declares itself lost, localizes globally (sweeping again, then turning: :mod:`~o
 and re-plans. Past the paper: an intermediate waypoint is passed when the one after it already
 verifies; a servo that times out on a view it sees re-plans instead of sweeping; a bump backs
 the robot off and re-plans around the vertex it was driving to; at the goal, a stage 1 that
-cannot settle (the baseline is noise a few centimetres from the goal) keeps the heading.
+cannot settle (the baseline is noise a few centimetres from the goal) keeps the heading; and a
+waypoint whose view the servo cannot find or converge on is driven to by odometry from the last
+waypoint reached (:mod:`~onboard.navigation.hop`) before the robot re-plans.
 
 Each tick grabs the latest frame and offers it to the perception worker with the job of the
 current phase (:meth:`NavigationMode.perceive`: what the frame tells that phase, a
@@ -23,7 +25,7 @@ localization, choosing the place and planning the route (:mod:`~onboard.navigati
 and the observation of the waypoint after the current one that decides passing it (asked of
 the frame after a waypoint is reached, its servo timed out or stage 3 lost its line:
 :attr:`NavigationMode.check_next`).
-Turning and backing off run on odometry alone, and the safety stops (bump, stall, cliff, the
+Turning, backing off and hopping run on odometry alone, and the safety stops (bump, stall, cliff, the
 loop's watchdog and signals) never wait on perception; a bump or a stall backs the robot away
 and re-plans, the others end the run.
 """
@@ -44,7 +46,8 @@ from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers.base import Frame, Pose2D
 from onboard.errors import PlanningError, SafetyStop
 from onboard.loop import Tick
-from onboard.navigation.motion import BackOff, Turn
+from onboard.navigation.hop import Anchor, base_for_camera, camera_in_odometry
+from onboard.navigation.motion import BackOff, Hop, Turn
 from onboard.navigation.outcome import NavigationOutcome, Phase
 from onboard.navigation.percept import Percept, aged, observe_target
 from onboard.navigation.route import Destination, Route, choose_place, no_place_reason, plan_route
@@ -78,6 +81,10 @@ class NavigationMode:
     RECOVERABLE = ("bump", "stall")
     BACK_OFF_SPEED_M_S = 0.1
     BACK_OFF_MAX_S = 6.0
+    #: a hop by odometry to a waypoint (see :mod:`~onboard.navigation.hop`): its speeds and time limit
+    HOP_SPEED_M_S = 0.15
+    HOP_RATE_RAD_S = 0.5
+    HOP_MAX_S = 30.0
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
                  goal_label: str = "goal", max_replans: int = 3,
@@ -120,6 +127,10 @@ class NavigationMode:
         self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
         self.heading_waived = False  # stage 1 gave up once at the goal (see _follow)
         self.back_off: BackOff | None = None
+        #: the last waypoint the servo reached on this route, tying the mapping run's odometry to
+        #: this robot's; and the hop under way to a waypoint, from it
+        self.anchor: Anchor | None = None
+        self.hop: Hop | None = None
         self.last_pose = robot.base.odometry()  # at the end of the previous tick: which way the base moves
         #: vertices a bump showed the servo cannot drive to from where it was: planned around and
         #: passed over in localization (outcome.avoided lists them in order)
@@ -288,7 +299,9 @@ class NavigationMode:
             cmd, event = self._turn()
         elif self.phase == Phase.BACK_OFF:
             cmd, event = self._back_off(tick.t)
-        moving = self.phase in (Phase.FOLLOW, Phase.TURN, Phase.BACK_OFF)
+        elif self.phase == Phase.HOP:
+            cmd, event = self._hop(tick.t)
+        moving = self.phase in (Phase.FOLLOW, Phase.TURN, Phase.BACK_OFF, Phase.HOP)
         with tick.stage("command"):
             hazard = drive(robot, cmd.u1, cmd.u2) if moving else None
             if not moving:
@@ -318,6 +331,7 @@ class NavigationMode:
             self.outcome.accepted.append((view.frame.seq, place, "localize"))
             self.vertex = place
             self.sweep = None
+            self.anchor = None  # a new route: hops wait for a waypoint reached on it
             self.turns = 0
             self.robot.pan.set_target(phi)
             assert percept.route is not None
@@ -361,7 +375,7 @@ class NavigationMode:
         if not recoverable or self.outcome.replans >= self.max_replans:
             self._finish(False, {"bump": "bumped", "stall": "stalled"}.get(cause, f"safety stop: {stop}"))
             return cause
-        target = self.waypoints[0] if self.phase == Phase.FOLLOW else None
+        target = self.waypoints[0] if self.phase in (Phase.FOLLOW, Phase.HOP) else None
         if target is not None and not target.final and target.vertex is not None and target.vertex not in self.avoid:
             self.avoid.add(target.vertex)  # the servo drove into something on its way there
             self.outcome.avoided.append(target.vertex)
@@ -440,7 +454,7 @@ class NavigationMode:
             if self._skip_visible(percept):
                 return STOP, "skip", obs.matches
             if self.state.stage == Stage.TIMED_OUT:
-                return STOP, self._replan(f"{target.label} timed out"), obs.matches
+                return STOP, self._hop_or_replan(f"{target.label} timed out"), obs.matches
         before = self.state.stage
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
@@ -464,6 +478,9 @@ class NavigationMode:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
             self.vertex = target.vertex
+            if target.vertex is not None and target.pose is not None:  # the robot's camera is at its camera
+                self.anchor = Anchor(target.vertex, target.pose, camera_in_odometry(
+                    self.robot.base.odometry(), self.robot.pan.angle(), self.robot.cfg.camera.mount))
             event = "waypoint"
             if not self.waypoints:
                 self._finish(True, "reached the goal view")
@@ -490,7 +507,7 @@ class NavigationMode:
             cmd = STOP
             self.check_next = _can_pass(self.waypoints)
             if not self.check_next:
-                event = self._replan(f"{target.label} timed out")
+                event = self._hop_or_replan(f"{target.label} timed out")
         elif self.state.needs_recovery:
             log.info("%s: %s; sweeping the camera", target.label, self.state.reason)
             self.phase = Phase.SWEEP
@@ -499,6 +516,41 @@ class NavigationMode:
             cmd = STOP
             event = "sweep"
         return cmd, event, obs.matches
+
+    def _hop_or_replan(self, why: str) -> str:
+        """The current waypoint's view cannot be followed (``why``): drive to it by odometry when
+        the last waypoint reached ties its mapping run to this robot's odometry and it lies within
+        ``control.hop_max_m`` of that one (:mod:`~onboard.navigation.hop`); else re-plan."""
+        target = self.waypoints[0]
+        if (self.anchor is None or target.final or target.pose is None
+                or not self.anchor.reaches(target.pose, self.control.hop_max_m)):
+            return self._replan(why)
+        goal = base_for_camera(self.anchor.camera_at(target.pose), self.robot.cfg.camera.mount)
+        log.info("%s: %s; driving to it by odometry from vertex %d", target.label, why, self.anchor.vertex)
+        self.hop = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S)
+        self.robot.pan.set_target(0.0)
+        self.sweep = None
+        self.phase = Phase.HOP
+        return "hop"
+
+    def _hop(self, t: float) -> tuple[Command, str | None]:
+        """Drive to the waypoint by odometry; there it counts as passed, and the servo goes on to
+        the next one (the next frame tells whether the one after that already verifies). A hop
+        that does not get there in HOP_MAX_S re-plans."""
+        assert self.hop is not None
+        cmd = self.hop.command(self.robot.base.odometry(), t)
+        if cmd is not None:
+            return cmd, None
+        if not self.hop.arrived:
+            return STOP, self._replan(f"{self.waypoints[0].label}: the hop timed out after {self.HOP_MAX_S:g} s")
+        target = self.waypoints.pop(0)
+        self.outcome.hops += 1
+        self.vertex = target.vertex
+        self.hop = None
+        self._restart_servo()
+        self.check_next = _can_pass(self.waypoints)
+        self.phase = Phase.FOLLOW
+        return STOP, "hopped"
 
     def _replan(self, why: str) -> str:
         """Localize globally again and re-plan, up to max_replans times; then the run fails."""
@@ -528,7 +580,7 @@ class NavigationMode:
             self.robot.pan.set_target(phi)
             return "found", obs.matches
         if self._sweep_advance(phi):
-            return self._replan(f"{target.label} not found"), obs.matches
+            return self._hop_or_replan(f"{target.label} not found"), obs.matches
         return None, obs.matches
 
 

@@ -14,6 +14,7 @@ class Phase(Enum):
     SWEEP = "sweep"
     TURN = "turn"
     BACK_OFF = "back_off"
+    HOP = "hop"
     DONE = "done"
     FAILED = "failed"
 
@@ -29,6 +30,8 @@ class NavigationOutcome:
     sweeps: int = 0
     #: intermediate waypoints passed without servoing to them: the one after already verified
     skipped: int = 0
+    #: waypoints driven to by odometry from the last one reached (the servo could not follow their view)
+    hops: int = 0
     bumps: int = 0
     #: wheel stalls held long enough to stop the base (backed away from like a bump)
     stalls: int = 0

@@ -9,6 +9,7 @@ from numpy.typing import NDArray
 
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import VertexPose
 
 
 @dataclass(frozen=True)
@@ -22,11 +23,14 @@ class Target:
     angular_size: NDArray[np.float64]  # rad, in the camera that took the view (the scale vote)
     focal: float
     final: bool  # the goal: run stage 4 and stop there
+    #: where the mapping robot's odometry put the vertex (None: unknown, or the goal image)
+    pose: VertexPose | None = None
 
     @classmethod
     def of_vertex(cls, mapper: Mapper, vertex: int, final: bool = False) -> Target:
         vf = mapper.features_of(vertex)
-        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical, vf.angular_size, vf.camera.fx, final)
+        return cls(f"vertex {vertex}", vertex, vf.descriptors, vf.canonical, vf.angular_size, vf.camera.fx, final,
+                   mapper.vertex(vertex).pose)
 
     @classmethod
     def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True) -> Target:

@@ -68,7 +68,7 @@ class MissionResult:
     vertices: int = 0
     features: int = 0
     edges: int = 0
-    #: the navigation's own account (waypoints, skips, re-plans, sweeps, bumps, the last plan)
+    #: the navigation's own account (waypoints, skips, hops, re-plans, sweeps, bumps, the last plan)
     navigation: NavigationOutcome = field(default_factory=NavigationOutcome)
     #: the navigation loop's overruns, dropped frames and observation ages
     timing: RunTiming = field(default_factory=RunTiming)

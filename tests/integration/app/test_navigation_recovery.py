@@ -30,7 +30,7 @@ from onboard.config import Config
 from onboard.drivers.base import STALL_HAZARD_S, Pose2D
 from onboard.navigation import NavigationMode, NavigationOutcome
 from onboard.runlog import RunLog, TickEntry, read_runlog
-from onboard.sim.pose import camera_pose
+from onboard.sim.pose import CameraPose, camera_pose
 from onboard.sim.render import render
 from onboard.sim.result import SUCCESS_POSITION_M
 from onboard.sim.rig import SimRig
@@ -40,6 +40,7 @@ from onboard.vision.camera import CameraModel
 from onboard.vision.features import FeatureExtractor
 from onboard.vision.localize import Query
 from onboard.vision.mapping import Mapper
+from onboard.vision.mapstore import VertexPose
 
 #: keyframes along the corridor's first straight (x, m; y = 0.9 m, heading +x), the goal the last one
 KEYFRAMES_X = (1.5, 2.0, 2.5)
@@ -64,6 +65,9 @@ class Run:
     outcome: NavigationOutcome
     log: RunLog
     final_pose: Pose2D
+    #: the true camera pose of each frame rendered, by sequence number (the stepped loop grabs
+    #: one per tick: frame k + 1 is tick k's)
+    camera_truth: dict[int, CameraPose]
 
     @property
     def events(self) -> list[str]:
@@ -76,8 +80,9 @@ class Run:
         return k
 
 
-def build_corridor(path: Path, keyframes_x: Sequence[float] = KEYFRAMES_X) -> Corridor:
-    """The map: the Create's camera at each keyframe, inserted through the mapper (edges by matching)."""
+def build_corridor(path: Path, keyframes_x: Sequence[float] = KEYFRAMES_X, odometry: str | None = None) -> Corridor:
+    """The map: the Create's camera at each keyframe, inserted through the mapper (edges by matching);
+    with ``odometry`` (a mapping run's name) each keyframe keeps its base pose, as a mapping run does."""
     cfg = robot_config("create")
     world = default_world(0)
     camera = CameraModel.from_config(cfg.camera)
@@ -85,7 +90,8 @@ def build_corridor(path: Path, keyframes_x: Sequence[float] = KEYFRAMES_X) -> Co
     images = [render(world, camera, camera_pose(x, CORRIDOR_Y, 0.0, cfg.camera.mount)) for x in keyframes_x]
     with Mapper.open(path, cfg) as mapper:
         for x, image in zip(keyframes_x, images, strict=True):
-            res = mapper.insert(Query.from_features(extractor.extract(image), camera), f"x={x:g}")
+            pose = None if odometry is None else VertexPose(odometry, x, CORRIDOR_Y, 0.0)
+            res = mapper.insert(Query.from_features(extractor.extract(image), camera), f"x={x:g}", pose=pose)
             assert res.inserted
         assert mapper.n_vertices == len(keyframes_x) and mapper.n_edges >= len(keyframes_x) - 1
     return Corridor(world, cfg, camera, path, images[-1], keyframes_x[-1])
@@ -117,7 +123,7 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
     finally:
         rig.close()
     assert result.navigation is not None and result.runlog is not None
-    return Run(result.navigation, read_runlog(result.runlog), rig.pose)
+    return Run(result.navigation, read_runlog(result.runlog), rig.pose, dict(rig.camera.poses))
 
 
 def reached_the_goal(run: Run, corridor: Corridor) -> None:
@@ -429,3 +435,61 @@ def test_a_view_seen_on_one_frame_in_four_is_followed_to_the_goal_without_a_swee
     flapping = navigate(corridor, tmp_path / "flapping", occlusions=occlusions,
                         cfg=dataclasses.replace(corridor.cfg, control=control))
     assert flapping.events.count("sweep") >= 3 and flapping.events.count("found") >= 3
+
+
+# --------------------------------------------------------------------------------------------
+# a hop by odometry
+
+
+def test_a_waypoint_whose_view_is_lost_is_driven_to_by_odometry_from_the_last_one_reached(tmp_path: Path) -> None:
+    """Five keyframes 0.5 m apart that keep the mapping run's odometry. The lens is covered from
+    the tick after the servo reached its first intermediate waypoint: the next view is lost, the
+    sweep does not find it, and the robot drives to that vertex by odometry (the anchor: its camera
+    stood at the reached one) instead of re-planning. Stage 3 never realigns here (it would pass
+    the waypoints before reaching one). The plan's next vertex is 1 m on, within
+    control.hop_max_m (1 m), and the camera really moves as the mapping run's did (ground truth).
+    The waypoint after it is the goal, which is never hopped to (its view is what to reach):
+    still blind, the run ends (max_replans 0). With the lens clear from the end of the hop the
+    robot servos on to the goal with no re-plan; with hops off the same blindness ends the run
+    at the first waypoint's sweep."""
+    keyframes = (1.0, 1.5, 2.0, 2.5, 3.0)
+    corridor = build_corridor(tmp_path / "map.sqlite", keyframes, odometry="sim-create test run")
+    cfg = dataclasses.replace(corridor.cfg, control=dataclasses.replace(corridor.cfg.control,
+                                                                        realign_threshold_px=0.0))
+    start = Pose2D(1.0, 0.93, 0.08)
+    clean = navigate(corridor, tmp_path / "clean", cfg=cfg, start=start)
+    reached_the_goal(clean, corridor)
+    first = clean.first("waypoint")
+    reached = clean.log.ticks[first].record.vertex
+    assert reached is not None and reached < len(keyframes) - 1
+    lens_off = cover(clean, first + 1)
+
+    blind = navigate(corridor, tmp_path / "blind", cfg=cfg, start=start, occlusions=[lens_off], max_replans=0)
+    events = blind.events
+    assert events[events.index("waypoint") + 1:][:3] == ["sweep", "hop", "hopped"]
+    hopped = blind.first("hopped")
+    path = clean.outcome.path
+    to = path[path.index(reached) + 1]  # the next waypoint of the plan
+    assert blind.log.ticks[hopped].record.vertex == to and blind.outcome.hops == 1
+    assert blind.outcome.path[-2:] == [to, len(keyframes) - 1]  # the goal comes next
+    assert events[events.index("hopped") + 1:] == ["sweep", "lost"]
+    assert blind.outcome.reason == f"lost: {GOAL_LABEL} not found after 0 re-plans"
+    # the camera really moved as the mapping run's did between the two keyframes: along the
+    # corridor (world +x) by their distance, and faces the way it did there (pan centred)
+    assert len(blind.camera_truth) == len(blind.log.ticks)
+    before, after = blind.camera_truth[blind.first("hop") + 1], blind.camera_truth[hopped + 1]
+    moved = after.position[:2] - before.position[:2]
+    assert np.hypot(*moved) == pytest.approx(keyframes[to] - keyframes[reached], abs=0.02)
+    assert abs(math.degrees(math.atan2(moved[1], moved[0]))) < 3.0
+    axis = after.R_world_from_camera[:, 2]
+    assert abs(math.degrees(math.atan2(axis[1], axis[0]))) < 3.0
+
+    run = navigate(corridor, tmp_path / "hop", cfg=cfg, start=start,
+                   occlusions=[(lens_off[0], cover(blind, hopped, 1)[1])])
+    reached_the_goal(run, corridor)
+    assert run.outcome.hops == 1 and run.outcome.replans == 0 and "hopped" in run.events
+
+    off = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, hop_max_m=0.0))
+    paper = navigate(corridor, tmp_path / "paper", cfg=off, start=start, occlusions=[lens_off], max_replans=0)
+    assert paper.events[paper.events.index("waypoint") + 1:] == ["sweep", "lost"] and paper.outcome.hops == 0
+    assert paper.outcome.reason == f"lost: vertex {to} not found after 0 re-plans"
