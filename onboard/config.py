@@ -240,7 +240,8 @@ class ControlConfig:
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
     # issue 12, the hard campaign's 8 missions on fixed maps: 3 timed out at a corner the other
     # camera sees poorly (8-24 inliers standing at its keyframes); hopping through it, 6/8 against
-    # 4/8. Only 1 m was tried: the corner's unfollowable stretches are 0.1-0.7 m long
+    # 4/8, and 7/8 with the goal hopped to as well. Only 1 m was tried: the corner's unfollowable
+    # stretches are 0.1-0.7 m long
     hop_max_m: float = spec(1.0, lo=0.0, hi=10.0,
                             doc="a waypoint the servo cannot find or converge on is driven to by odometry when "
                                 "the mapping run put it within this of the last waypoint reached; 0 = re-plan")

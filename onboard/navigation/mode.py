@@ -131,6 +131,8 @@ class NavigationMode:
         #: this robot's; and the hop under way to a waypoint, from it
         self.anchor: Anchor | None = None
         self.hop: Hop | None = None
+        #: the waypoints of this route hopped to so far (once each: the goal stays the target after its hop)
+        self.hopped: set[str] = set()
         self.last_pose = robot.base.odometry()  # at the end of the previous tick: which way the base moves
         #: vertices a bump showed the servo cannot drive to from where it was: planned around and
         #: passed over in localization (outcome.avoided lists them in order)
@@ -191,6 +193,7 @@ class NavigationMode:
         """Follow ``route``, planned by the localize job from ``place`` (:func:`.route.plan_route`)."""
         self.outcome.path = list(route.path)
         self.waypoints = list(route.waypoints)
+        self.hopped = set()
         self._restart_servo()
         log.info("plan from vertex %d: %s", place, list(route.path))
 
@@ -522,11 +525,12 @@ class NavigationMode:
         the last waypoint reached ties its mapping run to this robot's odometry and it lies within
         ``control.hop_max_m`` of that one (:mod:`~onboard.navigation.hop`); else re-plan."""
         target = self.waypoints[0]
-        if (self.anchor is None or target.final or target.pose is None
+        if (self.anchor is None or target.pose is None or target.label in self.hopped
                 or not self.anchor.reaches(target.pose, self.control.hop_max_m)):
             return self._replan(why)
         goal = base_for_camera(self.anchor.camera_at(target.pose), self.robot.cfg.camera.mount)
         log.info("%s: %s; driving to it by odometry from vertex %d", target.label, why, self.anchor.vertex)
+        self.hopped.add(target.label)
         self.hop = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S)
         self.robot.pan.set_target(0.0)
         self.sweep = None
@@ -534,19 +538,21 @@ class NavigationMode:
         return "hop"
 
     def _hop(self, t: float) -> tuple[Command, str | None]:
-        """Drive to the waypoint by odometry; there it counts as passed, and the servo goes on to
-        the next one (the next frame tells whether the one after that already verifies). A hop
-        that does not get there in HOP_MAX_S re-plans."""
+        """Drive to the waypoint by odometry; there an intermediate one counts as passed, and the
+        servo goes on to the next (the next frame tells whether the one after that already
+        verifies); the goal stays the target, its servo starting over from nearer (the goal's
+        view is what to reach, and its vertex's pose is where the map's keyframe was, not the
+        photo). A hop that does not get there in HOP_MAX_S re-plans."""
         assert self.hop is not None
         cmd = self.hop.command(self.robot.base.odometry(), t)
         if cmd is not None:
             return cmd, None
         if not self.hop.arrived:
             return STOP, self._replan(f"{self.waypoints[0].label}: the hop timed out after {self.HOP_MAX_S:g} s")
-        target = self.waypoints.pop(0)
         self.outcome.hops += 1
-        self.vertex = target.vertex
         self.hop = None
+        if not self.waypoints[0].final:
+            self.vertex = self.waypoints.pop(0).vertex
         self._restart_servo()
         self.check_next = _can_pass(self.waypoints)
         self.phase = Phase.FOLLOW

@@ -100,5 +100,6 @@ def plan_route(mapper: Mapper, place: int, dest: Destination) -> Route:
     except PlanningError as err:
         return Route((), (), str(err))
     targets = [Target.of_vertex(mapper, v) for v in path[:-1]]
-    targets.append(Target.of_view(dest.goal_label, dest.goal_query, dest.goal_vertex))
+    targets.append(Target.of_view(dest.goal_label, dest.goal_query, dest.goal_vertex,
+                                  pose=mapper.vertex(dest.goal_vertex).pose))
     return Route(tuple(path), tuple(targets))

@@ -23,7 +23,8 @@ class Target:
     angular_size: NDArray[np.float64]  # rad, in the camera that took the view (the scale vote)
     focal: float
     final: bool  # the goal: run stage 4 and stop there
-    #: where the mapping robot's odometry put the vertex (None: unknown, or the goal image)
+    #: where the mapping robot's odometry put the vertex (for the goal image: its vertex's, if the
+    #: map has it; None when unknown or the goal was inserted)
     pose: VertexPose | None = None
 
     @classmethod
@@ -33,7 +34,8 @@ class Target:
                    mapper.vertex(vertex).pose)
 
     @classmethod
-    def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True) -> Target:
+    def of_view(cls, label: str, query: Query, vertex: int | None, final: bool = True,
+                pose: VertexPose | None = None) -> Target:
         f = query.features
         return cls(label, vertex, f.descriptors, query.canonical, query.camera.angular_size(f.xy, f.scale),
-                   query.camera.fx, final)
+                   query.camera.fx, final, pose)

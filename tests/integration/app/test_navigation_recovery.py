@@ -446,15 +446,15 @@ def test_a_waypoint_whose_view_is_lost_is_driven_to_by_odometry_from_the_last_on
     the tick after the servo reached its first intermediate waypoint: the next view is lost, the
     sweep does not find it, and the robot drives to that vertex by odometry (the anchor: its camera
     stood at the reached one) instead of re-planning. Stage 3 never realigns here (it would pass
-    the waypoints before reaching one). The plan's next vertex is 1 m on, within
-    control.hop_max_m (1 m), and the camera really moves as the mapping run's did (ground truth).
-    The waypoint after it is the goal, which is never hopped to (its view is what to reach):
-    still blind, the run ends (max_replans 0). With the lens clear from the end of the hop the
-    robot servos on to the goal with no re-plan; with hops off the same blindness ends the run
-    at the first waypoint's sweep."""
+    the waypoints before reaching one). The plan's next vertex is 1 m on, and the goal's vertex
+    1.5 m, both within control.hop_max_m (1.5 m here), and the camera really moves as the mapping
+    run's did (ground truth). The goal's view is then lost too, and the robot hops to its vertex
+    once, the goal staying the target (its view is what to reach): still blind, the run ends
+    (max_replans 0). With the lens clear from the end of the first hop the robot servos on to the
+    goal with no re-plan; with hops off the same blindness ends the run at the first sweep."""
     keyframes = (1.0, 1.5, 2.0, 2.5, 3.0)
     corridor = build_corridor(tmp_path / "map.sqlite", keyframes, odometry="sim-create test run")
-    cfg = dataclasses.replace(corridor.cfg, control=dataclasses.replace(corridor.cfg.control,
+    cfg = dataclasses.replace(corridor.cfg, control=dataclasses.replace(corridor.cfg.control, hop_max_m=1.5,
                                                                         realign_threshold_px=0.0))
     start = Pose2D(1.0, 0.93, 0.08)
     clean = navigate(corridor, tmp_path / "clean", cfg=cfg, start=start)
@@ -470,19 +470,23 @@ def test_a_waypoint_whose_view_is_lost_is_driven_to_by_odometry_from_the_last_on
     hopped = blind.first("hopped")
     path = clean.outcome.path
     to = path[path.index(reached) + 1]  # the next waypoint of the plan
-    assert blind.log.ticks[hopped].record.vertex == to and blind.outcome.hops == 1
-    assert blind.outcome.path[-2:] == [to, len(keyframes) - 1]  # the goal comes next
-    assert events[events.index("hopped") + 1:] == ["sweep", "lost"]
-    assert blind.outcome.reason == f"lost: {GOAL_LABEL} not found after 0 re-plans"
-    # the camera really moved as the mapping run's did between the two keyframes: along the
-    # corridor (world +x) by their distance, and faces the way it did there (pan centred)
+    assert blind.log.ticks[hopped].record.vertex == to
+    goal = len(keyframes) - 1
+    assert blind.outcome.path[-2:] == [to, goal]  # the goal comes next
+    assert events[events.index("hopped") + 1:] == ["sweep", "hop", "hopped", "sweep", "lost"]
+    assert blind.outcome.hops == 2 and blind.outcome.reason == f"lost: {GOAL_LABEL} not found after 0 re-plans"
+    # the camera really moved as the mapping run's did between the keyframes: along the corridor
+    # (world +x) by their distance, and faces the way it did there (pan centred)
     assert len(blind.camera_truth) == len(blind.log.ticks)
-    before, after = blind.camera_truth[blind.first("hop") + 1], blind.camera_truth[hopped + 1]
-    moved = after.position[:2] - before.position[:2]
-    assert np.hypot(*moved) == pytest.approx(keyframes[to] - keyframes[reached], abs=0.02)
-    assert abs(math.degrees(math.atan2(moved[1], moved[0]))) < 3.0
-    axis = after.R_world_from_camera[:, 2]
-    assert abs(math.degrees(math.atan2(axis[1], axis[0]))) < 3.0
+    legs = [k for k, t in enumerate(blind.log.ticks) if t.record.event in ("hop", "hopped")]
+    assert len(legs) == 4
+    for (a, b), (x0, x1) in zip((legs[:2], legs[2:]), ((reached, to), (to, goal)), strict=True):
+        before, after = blind.camera_truth[a + 1], blind.camera_truth[b + 1]
+        moved = after.position[:2] - before.position[:2]
+        assert np.hypot(*moved) == pytest.approx(keyframes[x1] - keyframes[x0], abs=0.02)
+        assert abs(math.degrees(math.atan2(moved[1], moved[0]))) < 3.0
+        axis = after.R_world_from_camera[:, 2]
+        assert abs(math.degrees(math.atan2(axis[1], axis[0]))) < 3.0
 
     run = navigate(corridor, tmp_path / "hop", cfg=cfg, start=start,
                    occlusions=[(lens_off[0], cover(blind, hopped, 1)[1])])
