@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from enum import Enum
 
 from onboard.control.unicycle import Command
@@ -63,7 +63,6 @@ class BackOff:
         return Command(self.direction * self.speed, 0.0, 0.0)
 
 
-
 class HopLeg(Enum):
     """The legs of a :class:`Hop`, in order."""
 
@@ -84,7 +83,7 @@ class Hop:
     speed: float
     rate: float
     max_s: float
-    leg: HopLeg = field(default=HopLeg.FACE)
+    leg: HopLeg = HopLeg.FACE
     #: when the first command was asked (the hop's clock starts then)
     t0: float = math.nan
     #: set when the base stands at the goal (a hop that timed out ends with it False)
