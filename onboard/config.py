@@ -93,6 +93,12 @@ class CameraConfig:
     distortion: tuple[float, ...] = spec((0.0, 0.0, 0.0, 0.0, 0.0), lengths=(4, 5, 8, 12, 14),
                                          doc="k1 k2 p1 p2 [k3 [k4 k5 k6 [s1 s2 s3 s4 [tx ty]]]] (OpenCV order)")
     frame_timeout_s: float = spec(2.0, lo=0.05, hi=60.0, doc="no frame for this long = camera lost")
+    # measured (issue 12, hard world, mission 5 of the seed-1 campaign): the P3-AT's first view,
+    # at the start's gain, found no place (too_few_matches); the same view at the settled gain
+    # verifies 18 inliers, and with 1.5 s the mission reaches its goal
+    warmup_s: float = spec(1.5, lo=0.0, hi=30.0,
+                           doc="frames of the stream's first seconds are not localized: a webcam's auto-exposure "
+                               "and white balance settle")
     mount: MountConfig = section(MountConfig)
 
 

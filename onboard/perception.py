@@ -75,6 +75,8 @@ class Perception(Generic[R]):
         self.extractor = FeatureExtractor(robot.cfg.vision.sift)
         self.worker: PerceptionWorker[R] = worker if worker is not None else ChargedPerception(robot.camera.clock, 0.0)
         self._offered: int | None = None
+        #: the capture time of the first frame grabbed (the stream's start, for :meth:`warming_up`)
+        self._first_frame_t: float | None = None
         #: the newest observation so far (None before the first)
         self.latest: Observation[R] | None = None
         #: the newest view SIFT made (set from the worker's thread; what a live view shows)
@@ -96,7 +98,16 @@ class Perception(Generic[R]):
         """Stage ``grab``: pump the devices, take the camera's latest frame."""
         with tick.stage("grab"):
             self.robot.pump()
-            return self.robot.camera.latest()
+            frame = self.robot.camera.latest()
+        if self._first_frame_t is None:
+            self._first_frame_t = frame.timestamp
+        return frame
+
+    def warming_up(self, frame: Frame) -> bool:
+        """``frame`` is from the stream's first ``camera.warmup_s``: the webcam's auto-exposure is
+        still moving its gain, and its view would not match the map's settled ones."""
+        start = self._first_frame_t
+        return start is not None and frame.timestamp - start < self.robot.cfg.camera.warmup_s
 
     def exchange(self, tick: Tick, frame: Frame, job: Job[R] | None,
                  wanted: Callable[[R], bool] | None = None) -> Observation[R] | None:

@@ -15,7 +15,9 @@ waypoint reached (:mod:`~onboard.navigation.hop`) before the robot re-plans.
 Each tick grabs the latest frame and offers it to the perception worker with the job of the
 current phase (:meth:`NavigationMode.perceive`: what the frame tells that phase, a
 :class:`~onboard.navigation.percept.Percept`), then :meth:`NavigationMode.act` runs the phase
-machine on the newest percept that is ready, if any, and commands base and pan. A percept
+machine on the newest percept that is ready, if any, and commands base and pan (the frames of
+the stream's first ``camera.warmup_s`` get no job: the robot stands still while the webcam's
+auto-exposure settles, :meth:`~onboard.perception.Perception.warming_up`). A percept
 computed for another phase or waypoint than the current one is dropped. While following, a
 tick without a new percept keeps the last command; a waypoint observation is brought to now
 with odometry and the pan angle (:func:`~onboard.navigation.percept.aged`); and when the newest
@@ -222,8 +224,8 @@ class NavigationMode:
         frame = self.perception.grab(tick)
         phi = robot.pan.angle()
         key = self._key()
-        obs = self.perception.exchange(tick, frame, self.perceive(phi, robot.base.odometry(), tick.t),
-                                       wanted=lambda percept: percept.key == key)
+        job = None if self.perception.warming_up(frame) else self.perceive(phi, robot.base.odometry(), tick.t)
+        obs = self.perception.exchange(tick, frame, job, wanted=lambda percept: percept.key == key)
         return self.act(obs.result if obs is not None else None, tick)
 
     def _key(self) -> tuple[Any, ...]:

@@ -13,6 +13,7 @@ from onboard.navigation import NavigationMode
 from onboard.runlog import TickRecord, read_runlog
 from onboard.sim.mission import run_mission
 from onboard.sim.result import SUCCESS_HEADING_DEG, SUCCESS_POSITION_M
+from onboard.sim.robots import robot_config
 
 
 def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
@@ -25,7 +26,10 @@ def test_p3at_reaches_a_view_taken_by_the_create(tmp_path: Path) -> None:
     nav = result.navigation
     assert nav.waypoints + nav.skipped >= len(nav.path)
     log = read_runlog(tmp_path / "navigation.jsonl")
-    assert log.ticks[0].record.event == "localized"  # global localization from the first frame
+    # global localization from the first frame after the camera's warm-up, standing still until then
+    warm = next(k for k, t in enumerate(log.ticks) if t.t >= robot_config("p3at").camera.warmup_s)
+    assert log.ticks[warm].record.event == "localized"
+    assert all(t.record.event is None and t.record.u1 == 0.0 for t in log.ticks[:warm])
     stages = {t.record.stage for t in log.ticks}
     assert {"1", "2", "3", "4"} <= stages  # the four stages ran (stage 4 at the goal)
     assert log.end is not None and log.end.reason == "reached the goal view"

@@ -194,6 +194,28 @@ def lost_in(run: Run, first: int, stage: str, lost_ticks: int) -> int:
 
 
 # --------------------------------------------------------------------------------------------
+# the camera's warm-up
+
+
+def test_the_robot_stands_still_and_localizes_no_frame_while_the_camera_warms_up(
+        corridor: Corridor, reference: Run, tmp_path: Path) -> None:
+    """A webcam's first second of frames is at the gain it started with: navigation offers them no
+    job. The robot stands with the pan centred and localizes on the first frame after
+    ``camera.warmup_s``; with no warm-up the same view localizes on the first tick."""
+    warmup = corridor.cfg.camera.warmup_s
+    assert warmup > 0
+    ticks = reference.log.ticks
+    k = reference.first("localized")
+    assert ticks[k].t >= warmup and ticks[k - 1].t < warmup + 0.2  # the first job's frame is after it
+    assert all(t.record.stage == "localize" and t.record.event is None for t in ticks[:k])
+    assert all(t.record.u1 == 0.0 and t.record.u2 == 0.0 and t.record.phi == 0.0 for t in ticks[:k])
+    cold = dataclasses.replace(corridor.cfg, camera=dataclasses.replace(corridor.cfg.camera, warmup_s=0.0))
+    run = navigate(corridor, tmp_path, cfg=cold)
+    assert run.first("localized") == 0
+    reached_the_goal(run, corridor)
+
+
+# --------------------------------------------------------------------------------------------
 # a view lost in stages 1, 2 and 4
 
 
