@@ -244,6 +244,11 @@ class ControlConfig:
     # with 3 the servo lost it, the sweep found it and lost it again for a minute; with 6: 4/8
     # missions against 2/8, none lost that 3 reached
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
+    # issue 12, the hard campaign's mission 13: stage 4 "reached" a goal view of 4-22 inliers (median
+    # 13) 0.30 m / 4.9 deg off it. 15 = vision.min_inliers' default, what verifies a place
+    goal_min_inliers: int = spec(15, lo=0, hi=100000,
+                                 doc="the goal counts as reached only when the servo's last stage saw its view "
+                                     "with a median of this many inliers (usable frames); fewer re-plans; 0 = any")
     # issue 12, the hard campaign's 8 missions on fixed maps: 3 timed out at a corner the other
     # camera sees poorly (8-24 inliers standing at its keyframes); hopping through it, 6/8 against
     # 4/8, and 7/8 with the goal hopped to as well. Only 1 m was tried: the corner's unfollowable

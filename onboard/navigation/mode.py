@@ -10,7 +10,9 @@ verifies; a servo that times out on a view it sees re-plans instead of sweeping;
 the robot off and re-plans around the vertex it was driving to; at the goal, a stage 1 that
 cannot settle (the baseline is noise a few centimetres from the goal) keeps the heading; and a
 waypoint whose view the servo cannot find or converge on is driven to by odometry from the last
-waypoint reached (:mod:`~onboard.navigation.hop`) before the robot re-plans.
+waypoint reached (:mod:`~onboard.navigation.hop`) before the robot re-plans; and the goal counts
+as reached only when the servo's last stage saw its view verify (``control.goal_min_inliers``,
+the median inliers of the frames that stage could use), else the robot re-plans.
 
 Each tick grabs the latest frame and offers it to the perception worker with the job of the
 current phase (:meth:`NavigationMode.perceive`: what the frame tells that phase, a
@@ -128,6 +130,9 @@ class NavigationMode:
         self.turn: Turn | None = None
         self.passing = 0  # consecutive stage-3 ticks near the current intermediate waypoint
         self.heading_waived = False  # stage 1 gave up once at the goal (see _follow)
+        #: the inliers of the goal's usable views in the servo's current stage: the goal is reached
+        #: only on views that verify (control.goal_min_inliers, their median)
+        self.goal_inliers: list[int] = []
         self.back_off: BackOff | None = None
         #: the last waypoint the servo reached on this route, tying the mapping run's odometry to
         #: this robot's; and the hop under way to a waypoint, from it
@@ -446,6 +451,7 @@ class NavigationMode:
         self.state = self.servo.initial_state()
         self.passing = 0
         self.check_next = False
+        self.goal_inliers = []
 
     def _follow(self, percept: Percept, tick: Tick) -> tuple[Command, str | None, int]:
         target = self.waypoints[0]
@@ -463,6 +469,11 @@ class NavigationMode:
         before = self.state.stage
         cmd, self.state = self.servo.step(obs, self.state)
         event = None
+        if target.final:  # the usable views of the goal the servo's current stage steered on
+            if self.state.stage not in (before, Stage.DONE):
+                self.goal_inliers = []  # this frame ended the stage before
+            elif obs.usable:
+                self.goal_inliers.append(obs.inliers)
         if before == Stage.TRANSLATE and self.state.stage == Stage.ROTATE_ROBOT and _can_pass(self.waypoints):
             # stage 3 lost the waypoint's line, most often a few centimetres from it, where the line
             # is noise and re-aligning to it cycles: pass it if the next one verifies (the next frame tells)
@@ -479,6 +490,15 @@ class NavigationMode:
                        and self.state.failed_in in (Stage.ROTATE_ROBOT, Stage.ALIGN_CAMERA))
         reached = self.state.done or (not target.final and (passed or on_the_spot
                                                             or self.state.stage == Stage.ALIGN_ROBOT))
+        if self.state.done and not self._goal_verified():
+            # the servo settled on the goal's view, but that view does not verify: its errors are
+            # noise at the centimetre scale (mission 13 of the hard campaign stopped 0.30 m off on
+            # a median of 13 inliers); the robot does not claim the goal, it localizes and tries again
+            why = (f"{target.label}: the servo's last stage saw its view with a median of "
+                   f"{int(np.median(self.goal_inliers))} inliers, fewer than control.goal_min_inliers "
+                   f"({self.control.goal_min_inliers})")
+            log.info("%s; re-planning", why)
+            return STOP, self._replan(why), obs.matches
         if reached:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
@@ -521,6 +541,11 @@ class NavigationMode:
             cmd = STOP
             event = "sweep"
         return cmd, event, obs.matches
+
+    def _goal_verified(self) -> bool:
+        """The goal's views over the servo's last stage verify: their median inliers reach
+        ``control.goal_min_inliers`` (a median, so one noisy frame neither makes nor breaks it)."""
+        return bool(self.goal_inliers) and float(np.median(self.goal_inliers)) >= self.control.goal_min_inliers
 
     def _hop_or_replan(self, why: str) -> str:
         """The current waypoint's view cannot be followed (``why``): drive to it by odometry when

@@ -360,6 +360,32 @@ def test_timed_out_stages_replan_instead_of_sweeping_then_the_run_fails(corridor
             assert stage == "1" and ticks[k + 1].record.stage == "2"
 
 
+def test_a_goal_view_that_does_not_verify_is_not_claimed_the_robot_replans_then_gives_up(
+        corridor: Corridor, reference: Run, tmp_path: Path) -> None:
+    """control.goal_min_inliers one above the most inliers of any stage-4 frame of the clean run:
+    the servo settles on the goal's view as there, but that view does not verify as well as asked,
+    so no "goal": the robot re-plans (localizes again), settles on it again, and after max_replans
+    re-plans the run fails naming the median inliers and the key. The refusal is the view's: the
+    robot does stand at the goal (ground truth)."""
+    stage4 = [t.record.inliers for t in reference.log.ticks if t.record.stage == "4" and t.record.inliers is not None]
+    need = max(stage4) + 1
+    control = dataclasses.replace(corridor.cfg.control, goal_min_inliers=need)
+    run = navigate(corridor, tmp_path, cfg=dataclasses.replace(corridor.cfg, control=control), max_replans=1)
+    prefix = f"lost: {GOAL_LABEL}: the servo's last stage saw its view with a median of "
+    suffix = f" inliers, fewer than control.goal_min_inliers ({need}) after 1 re-plans"
+    reason = run.outcome.reason
+    assert not run.outcome.success and reason.startswith(prefix) and reason.endswith(suffix), reason
+    assert int(reason[len(prefix):-len(suffix)]) < need
+    events = run.events
+    assert "goal" not in events and events.count("replan") == 1 and events[-1] == "lost"
+    assert events[events.index("replan") + 1] == "localized"
+    ticks = run.log.ticks
+    for k, t in enumerate(ticks):  # both refusals end a stage 4 that settled
+        if t.record.event in ("replan", "lost"):
+            assert ticks[k - 1].record.stage == "4", t.record.event
+    assert math.hypot(run.final_pose.x - corridor.goal_x, run.final_pose.y - CORRIDOR_Y) < SUCCESS_POSITION_M
+
+
 # --------------------------------------------------------------------------------------------
 # a wheel stall
 
