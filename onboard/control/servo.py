@@ -48,7 +48,12 @@ comes from ``obs.t``. The stages, with the paper's laws and the error signals of
 
 Ending a stage: its error below its threshold for ``control.settle_ticks`` consecutive ticks
 (e_au: ``e_au_threshold_px``; e_au - e_du and err_rot: ``e_diff_threshold_px``; Err_pix:
-``err_pix_threshold_px``; phi: ``phi_threshold_deg``).
+``err_pix_threshold_px``; phi: ``phi_threshold_deg``). Past the paper, stage 3 and the RETURN
+leg also end at their time limit when the mean Err_pix of their last ``NOISE_WINDOW`` ticks is
+within ``NOISE_SIGMAS`` standard errors of zero: on a goal seen with 15-30 inliers Err_pix is
+noise of several pixels from tick to tick, the robot dithers about where the view puts the goal,
+and three ticks in a row below the threshold may never come (the hard campaign's missions 19, 23
+and 45 timed out this way 3.5-5.4 cm from the goal, three times each, and were lost).
 
 Noisy epipoles (the paper saw them jitter on the real robots): the epipole errors (stages 1, 2
 and the realign test) are smoothed by an exponential moving average (``control.filter_alpha``;
@@ -57,7 +62,9 @@ camera axis while the camera holds its view, the yaw error minus phi while only 
 so it adds no lag to the loop, and its running variance then measures the epipole's noise: an
 error within ``NOISE_SIGMAS`` standard deviations of zero counts as zero (the epipole cannot say
 better; near the goal its noise grows as the baseline shrinks). Err_pix and err_rot are
-averages over all the inliers already and are used raw: a lag there overshoots the goal.
+averages over all the inliers already and are used raw: a lag there overshoots the goal (steering
+on the mean of the last ten Err_pix of a noisy goal view, tried in the hard campaign's mission 23,
+drove the robot back and forth between 7 and 21 cm behind it).
 
 Failure outcomes, both terminal with a stop command:
 
@@ -96,6 +103,11 @@ ADVANCE_SPEED_M_S = 0.1
 ADVANCE_TOLERANCE_M = 1e-3
 #: an epipole error within this many standard deviations of its filtered mean counts as zero
 NOISE_SIGMAS = 3.0
+#: stage 3 and the RETURN leg at their time limit: the errors of their last this many ticks tell
+#: whether the servo dithers about its zero (converged as well as the view can tell) or still
+#: has a way to go; fewer than NOISE_MIN_TICKS of them tell nothing
+NOISE_WINDOW = 30
+NOISE_MIN_TICKS = 10
 #: stage 3: the scale vote (log range ratio) overrules the disparity vote's sign beyond this
 #: magnitude (above the -0.06 bias between two robots' cameras at one place, see observation.py)
 SCALE_VOTE_MIN = 0.1
@@ -200,6 +212,7 @@ class ServoState:
     heading: Average = Average()  # stage 3: e_au of the heading line (px), for realigning
     realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
     yaw: Samples = Samples()  # stage 3 / RETURN: estimates of the camera's (constant) yaw error (rad)
+    recent: tuple[float, ...] = ()  # stage 3 / RETURN: the errors of the last NOISE_WINDOW ticks (px)
     realigning: bool = False  # back in stage 1 from stage 3
     hold_heading: bool = False  # stage 3 never realigns: the caller gave up on stage 1's line
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
@@ -242,6 +255,8 @@ class FourStageServo:
         st = replace(state, stage_t0=t0, ticks_in_stage=state.ticks_in_stage + 1, time_in_stage=obs.t - t0,
                      last_t=obs.t, travelled_m=state.travelled_m + state.last_command.u1 * elapsed)
         if st.time_in_stage > self.cfg.stage_timeout_s:
+            if self._within_noise(st):
+                return STOP, replace(self._translated(st, obs.phi), last_command=STOP)
             return self._fail(st, Stage.TIMED_OUT, f"stage {int(st.stage)} exceeded {self.cfg.stage_timeout_s:g} s")
         if obs.matches < self.cfg.min_matches or not obs.usable:
             lost = st.lost_ticks + 1
@@ -363,7 +378,7 @@ class FourStageServo:
 
     def _translate(self, obs: ServoObservation, st: ServoState) -> tuple[Command, ServoState]:
         err, st = self._err_pix(obs, st)
-        st = replace(st, error=err)
+        st = replace(st, error=err, recent=(*st.recent, err)[-NOISE_WINDOW:])
         cmd = Command(-self.cfg.k3 * st.error, 0.0, 0.0)
         if self.cfg.realign_threshold_px > 0.0 and obs.baseline_defined and not st.hold_heading:
             turn = math.atan(math.tan(obs.bearing))  # what stage 1 would turn; the held pan turns back
@@ -375,14 +390,30 @@ class FourStageServo:
             if count >= self.cfg.settle_ticks:
                 return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True, yaw=st.yaw)
             st = replace(st, heading=h, realign_ticks=count)
-        below = abs(st.error) < self.cfg.err_pix_threshold_px
-        if not self.cfg.align_robot:
-            return cmd, self._settle(st, below, Stage.DONE)
-        st = self._settle(st, below, Stage.ALIGN_ROBOT)
-        if st.stage == Stage.ALIGN_ROBOT:
-            leg = Leg.ADVANCE if self.robot.has_offset else Leg.ROTATE
-            st = replace(st, leg=leg, advance_m=self._advance_length(obs.phi), travelled_m=0.0)
-        return cmd, st
+        settled = st.settled_ticks + 1 if abs(st.error) < self.cfg.err_pix_threshold_px else 0
+        if settled < self.cfg.settle_ticks:
+            return cmd, replace(st, settled_ticks=settled)
+        return cmd, self._translated(st, obs.phi)
+
+    def _translated(self, st: ServoState, phi: float) -> ServoState:
+        """Stage 3 (or stage 4's RETURN leg) has brought the camera to the goal: the next stage."""
+        if st.stage == Stage.ALIGN_ROBOT or not self.cfg.align_robot:
+            return self._enter(st, Stage.DONE)
+        leg = Leg.ADVANCE if self.robot.has_offset else Leg.ROTATE
+        return replace(self._enter(st, Stage.ALIGN_ROBOT), leg=leg, advance_m=self._advance_length(phi),
+                       travelled_m=0.0)
+
+    def _within_noise(self, st: ServoState) -> bool:
+        """At the time limit of stage 3 or the RETURN leg: the mean of the last ticks' errors is
+        within NOISE_SIGMAS standard errors of zero (or within the threshold). On a view seen
+        with few inliers Err_pix is noise of several pixels from tick to tick, and three ticks in a
+        row below ``err_pix_threshold_px`` may never come, while the robot dithers about the goal;
+        a servo still on its way has errors of one sign, and times out as before."""
+        if not (st.stage == Stage.TRANSLATE or st.leg == Leg.RETURN) or len(st.recent) < NOISE_MIN_TICKS:
+            return False
+        mean = statistics.fmean(st.recent)
+        sem = statistics.pstdev(st.recent) / math.sqrt(len(st.recent))
+        return abs(mean) <= max(self.cfg.err_pix_threshold_px, NOISE_SIGMAS * sem)
 
     def _advance_length(self, phi: float) -> float:
         """Stage 4 ADVANCE leg a (m): with it, ROTATE and RETURN the pan axis lands back on the goal."""
@@ -402,7 +433,7 @@ class FourStageServo:
             return Command(math.copysign(speed, remaining), 0.0, 0.0), replace(st, error=remaining)
         if st.leg == Leg.RETURN:
             err, st = self._err_pix(obs, st)
-            st = replace(st, error=err)
+            st = replace(st, error=err, recent=(*st.recent, err)[-NOISE_WINDOW:])
             return Command(-self.cfg.k3 * st.error, 0.0, 0.0), self._settle(
                 st, abs(st.error) < self.cfg.err_pix_threshold_px, Stage.DONE)
         st = replace(st, error=obs.err_rot)
@@ -425,13 +456,13 @@ class FourStageServo:
         return self._enter(st, next_stage)
 
     def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
-        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average())
+        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average(), recent=())
 
     def _enter(self, st: ServoState, stage: Stage) -> ServoState:
         resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)
         return replace(st, stage=stage, leg=None, stage_t0=st.last_t, ticks_in_stage=0, time_in_stage=0.0,
                        settled_ticks=0, error=math.nan, filtered=Average(), heading=Average(), realign_ticks=0,
-                       realigning=False, yaw=st.yaw if resume else Samples())
+                       realigning=False, yaw=st.yaw if resume else Samples(), recent=())
 
     def _fail(self, st: ServoState, outcome: Stage, reason: str) -> tuple[Command, ServoState]:
         return STOP, replace(st, stage=outcome, failed_in=st.stage, reason=reason, last_command=STOP)

@@ -87,8 +87,9 @@ def test_aria_wire_sequence_over_tcp() -> None:
                      if p[0] in (0x32, 0x33)]
         assert len(sips) >= 12  # a SIP every 100 ms
         assert sips[-1]["type"] == 0x33 and sips[-1]["left_vel"] == sips[-1]["right_vel"] == 200  # moving
-        # in 0.465-mm units ("p3at"), at most one SIP cycle (20 mm at 200 mm/s) behind the robot
-        assert 0 <= sim.odometry.x - sips[-1]["x"] * 0.465 <= 20 + 15
+        # in 0.465-mm units ("p3at", rounded to the nearest: up to half a unit ahead), at most one
+        # SIP cycle (20 mm at 200 mm/s) behind the robot
+        assert -0.465 / 2 <= sim.odometry.x - sips[-1]["x"] * 0.465 <= 20 + 15
         assert math.isclose(sim.v, 200.0)
         sock.sendall(bytes.fromhex("FA FB 06 04 3B 00 00 04 3B") + bytes.fromhex("FA FB 06 02 3B 01 00 03 3B"))
         assert wait_until(lambda: sim.state == "idle" and not sim.motors_enabled and sim.v == 0)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -238,6 +239,37 @@ def test_a_stage_that_takes_too_long_times_out() -> None:
         t += DT
     assert state.stage == Stage.TIMED_OUT and state.failed_in == Stage.ROTATE_ROBOT and cmd == STOP
     assert t == pytest.approx(1.0 + 2 * DT, abs=DT)
+
+
+def run_to_the_time_limit(state: ServoState, errors: list[float], timeout_s: float) -> ServoState:
+    """Step the servo from ``state`` on observations whose Err_pix is ``errors``, one a tick,
+    until the stage changes; ``timeout_s``: control.stage_timeout_s."""
+    s = servo(stage_timeout_s=timeout_s)
+    start = (state.stage, state.leg)
+    for k, e in enumerate(errors):
+        _, state = s.step(obs(t=k * DT, err_pix=e), state)
+        if (state.stage, state.leg) != start:
+            return state
+    raise AssertionError("the stage neither settled nor timed out")
+
+
+@pytest.mark.parametrize("stage, leg, after", [(Stage.TRANSLATE, None, Stage.ALIGN_ROBOT),
+                                               (Stage.ALIGN_ROBOT, Leg.RETURN, Stage.DONE)])
+def test_err_pix_dithering_about_zero_at_the_time_limit_has_converged_one_sign_times_out(
+        stage: Stage, leg: Leg | None, after: Stage) -> None:
+    """Stage 3 and stage 4's RETURN leg on a weakly seen goal: Err_pix is noise of 8 px from tick
+    to tick (seeded), so three ticks in a row below the 0.5 px threshold practically never come.
+    About zero, the servo is where the view says the goal is: at the time limit the stage ends
+    as if settled. About +20 px (the robot still on its way, or stuck), it times out as before."""
+    timeout = 5.0
+    ticks = int(timeout / DT) + 5
+    noise = np.random.default_rng(7).normal(0.0, 8.0, ticks)
+    n = CFG.settle_ticks
+    assert not any((np.abs(noise[k:k + n]) < CFG.err_pix_threshold_px).all() for k in range(ticks - n + 1))
+    dithering = run_to_the_time_limit(in_stage(stage, leg=leg), list(noise), timeout)
+    assert dithering.stage == after and dithering.failed_in is None
+    on_its_way = run_to_the_time_limit(in_stage(stage, leg=leg), list(noise + 20.0), timeout)
+    assert on_its_way.stage == Stage.TIMED_OUT and on_its_way.failed_in == stage
 
 
 def test_step_is_pure() -> None:
