@@ -495,7 +495,7 @@ class NavigationMode:
             # noise at the centimetre scale (mission 13 of the hard campaign stopped 0.30 m off on
             # a median of 13 inliers); the robot does not claim the goal, it localizes and tries again
             why = (f"{target.label}: the servo's last stage saw its view with a median of "
-                   f"{int(np.median(self.goal_inliers))} inliers, fewer than control.goal_min_inliers "
+                   f"{self._goal_median_inliers():g} inliers, fewer than control.goal_min_inliers "
                    f"({self.control.goal_min_inliers})")
             log.info("%s; re-planning", why)
             return STOP, self._replan(why), obs.matches
@@ -545,7 +545,11 @@ class NavigationMode:
     def _goal_verified(self) -> bool:
         """The goal's views over the servo's last stage verify: their median inliers reach
         ``control.goal_min_inliers`` (a median, so one noisy frame neither makes nor breaks it)."""
-        return bool(self.goal_inliers) and float(np.median(self.goal_inliers)) >= self.control.goal_min_inliers
+        return self._goal_median_inliers() >= self.control.goal_min_inliers
+
+    def _goal_median_inliers(self) -> float:
+        """The median inliers of the goal's usable views in the servo's current stage (0: none)."""
+        return float(np.median(self.goal_inliers)) if self.goal_inliers else 0.0
 
     def _hop_or_replan(self, why: str) -> str:
         """The current waypoint's view cannot be followed (``why``): drive to it by odometry when

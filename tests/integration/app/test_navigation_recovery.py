@@ -375,7 +375,7 @@ def test_a_goal_view_that_does_not_verify_is_not_claimed_the_robot_replans_then_
     suffix = f" inliers, fewer than control.goal_min_inliers ({need}) after 1 re-plans"
     reason = run.outcome.reason
     assert not run.outcome.success and reason.startswith(prefix) and reason.endswith(suffix), reason
-    assert int(reason[len(prefix):-len(suffix)]) < need
+    assert float(reason[len(prefix):-len(suffix)]) < need
     events = run.events
     assert "goal" not in events and events.count("replan") == 1 and events[-1] == "lost"
     assert events[events.index("replan") + 1] == "localized"
