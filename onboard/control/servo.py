@@ -82,6 +82,7 @@ from __future__ import annotations
 
 import math
 import statistics
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 from enum import Enum, IntEnum
 
@@ -390,10 +391,8 @@ class FourStageServo:
             if count >= self.cfg.settle_ticks:
                 return STOP, replace(self._enter(st, Stage.ROTATE_ROBOT), realigning=True, yaw=st.yaw)
             st = replace(st, heading=h, realign_ticks=count)
-        settled = st.settled_ticks + 1 if abs(st.error) < self.cfg.err_pix_threshold_px else 0
-        if settled < self.cfg.settle_ticks:
-            return cmd, replace(st, settled_ticks=settled)
-        return cmd, self._translated(st, obs.phi)
+        return cmd, self._settle(st, abs(st.error) < self.cfg.err_pix_threshold_px,
+                                 lambda done: self._translated(done, obs.phi))
 
     def _translated(self, st: ServoState, phi: float) -> ServoState:
         """Stage 3 (or stage 4's RETURN leg) has brought the camera to the goal: the next stage."""
@@ -435,25 +434,25 @@ class FourStageServo:
             err, st = self._err_pix(obs, st)
             st = replace(st, error=err, recent=(*st.recent, err)[-NOISE_WINDOW:])
             return Command(-self.cfg.k3 * st.error, 0.0, 0.0), self._settle(
-                st, abs(st.error) < self.cfg.err_pix_threshold_px, Stage.DONE)
+                st, abs(st.error) < self.cfg.err_pix_threshold_px, lambda done: self._translated(done, obs.phi))
         st = replace(st, error=obs.err_rot)
         # phi' = -k5 phi relative to the robot, camera' = -k4 Err_pix in the world (see _output)
         cmd = Command(0.0, self.cfg.k5 * obs.phi, -self.cfg.k4 * st.error)
         below = abs(obs.phi) < self.phi_threshold and abs(st.error) < self.cfg.e_diff_threshold_px
         if not self.robot.has_offset:
             return cmd, self._settle(st, below, Stage.DONE)
-        settled = st.settled_ticks + 1 if below else 0
-        if settled >= self.cfg.settle_ticks:
-            return cmd, replace(self._next_leg(st, Leg.RETURN), yaw=Samples((math.atan(st.error / obs.fx),)))
-        return cmd, replace(st, settled_ticks=settled)
+        return cmd, self._settle(st, below, lambda done: replace(self._next_leg(done, Leg.RETURN),
+                                                                  yaw=Samples((math.atan(done.error / obs.fx),))))
 
     # bookkeeping -----------------------------------------------------------------------------
 
-    def _settle(self, st: ServoState, below: bool, next_stage: Stage) -> ServoState:
+    def _settle(self, st: ServoState, below: bool, then: Stage | Callable[[ServoState], ServoState]) -> ServoState:
+        """Count the ticks in a row with the error ``below`` its threshold; at ``settle_ticks`` of
+        them, enter the stage ``then`` (or return what ``then`` makes of the state: a leg, stage 3's end)."""
         settled = st.settled_ticks + 1 if below else 0
         if settled < self.cfg.settle_ticks:
             return replace(st, settled_ticks=settled)
-        return self._enter(st, next_stage)
+        return then(st) if callable(then) else self._enter(st, then)
 
     def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
         return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average(), recent=())

@@ -29,7 +29,8 @@ The robot's place is the nearest verified view (:meth:`Localizer.nearest`): keyf
 route are ~0.5 m apart and look at the same walls, so the best-voted one of two neighbours is as
 often the one behind as the one at the robot. A monocular E has no scale, but the features do:
 the median ratio of the inliers' angular sizes in the two views is the ratio of the two cameras'
-ranges to the scene, 1 at the same range (:func:`range_log`).
+ranges to the scene, 1 at the same range (:func:`range_log`). A place matched image to image has
+its neighbours matched the same way (:meth:`Localizer._neighbour_views`): their votes split too.
 
 Verification runs in vote order and skips a candidate whose votes cannot beat the best accepted
 inlier count (inliers never exceed votes) or reach ``min_inliers``. With ``vision.pool_votes`` the
@@ -69,6 +70,12 @@ ACCEPTED = ("ok", "no_baseline")
 #: (no range change), was picked 1.4 m off without the share
 NEAR_SHARE = 0.5
 NEAR_MARGIN = 0.05
+#: a place matched image to image has its neighbours matched so too, this many of them (the
+#: best-voted). Measured (issue 12, hard world, the other robot's views at 300 random poses in
+#: each robot's map, bench places' draw, seeds 3 and 4): places 1.0-4.7 m from the robot 18 of 389
+#: taken -> 10 of 386, the median distance to the place 0.31-0.33 -> 0.25-0.30 m; localize 64-73 ->
+#: 87-95 ms of CPU per view there (all neighbours: 9 -> 4 of 180 on seed 3, at 112-140 ms; 3: 9 -> 5)
+NEAR_DIRECT = 5
 #: perceptual aliasing: a building repeats its fixtures (doors, radiators, extinguishers along a
 #: wall), and a view of one verifies at its twin as well. A place is refused as ``ambiguous`` when
 #: a view farther than ALIAS_HOPS edges from it in the graph verifies with ALIAS_SHARE of its
@@ -149,6 +156,7 @@ class Verification:
     min_inliers: int
     spread: float = 1.0  # inlier_spread of the inliers in the query
     min_spread: float = 0.0
+    direct: bool = False  # matched image to image (Localizer.verify_direct), not through the DB's votes
 
     @property
     def inliers(self) -> int:
@@ -283,12 +291,15 @@ class Localizer:
     def verify_direct(self, ev: Evidence, vertex: int) -> Verification:
         """Match the query to ``vertex``'s own appearances (ratio test) and verify those pairs."""
         assert self.appearances_of is not None
+        if vertex in ev.verified and ev.verified[vertex].direct:
+            return ev.verified[vertex]
         app = self.appearances_of(vertex)
         qi, ai = match_ratio(ev.query.features.descriptors, app.descriptors, self.ratio)
         xb = app.canonical[ai]
         tv = estimate_essential(ev.query.canonical[qi], xb, self.params, ev.query.focal, self.focal_of(vertex),
                                 refine=False)
-        return self._verified(ev, Verification(vertex, len(qi), tv, qi, app.feature[ai], xb, self.params.min_inliers))
+        return self._verified(ev, Verification(vertex, len(qi), tv, qi, app.feature[ai], xb, self.params.min_inliers,
+                                               direct=True))
 
     def verify_candidates(self, ev: Evidence, limit: int, exhaustive: bool = False) -> None:
         """Verify the first ``limit`` vertices of the order that have >= min_inliers votes.
@@ -304,17 +315,14 @@ class Localizer:
             self.verify(ev, int(v))
 
     def nearest(self, ev: Evidence, neighbours_of: Callable[[int], Iterable[int]]) -> Verification | None:
-        """The best verification, or the graph neighbour of it that verifies on its own pairs
-        with :data:`NEAR_SHARE` of its inliers at a range to the scene nearer the query's by
-        :data:`NEAR_MARGIN` or more (the least ``|range_log|``; module doc)."""
+        """The best verification, or the graph neighbour of it that verifies (on its own pairs,
+        :meth:`_neighbour_views`) with :data:`NEAR_SHARE` of its inliers at a range to the scene
+        nearer the query's by :data:`NEAR_MARGIN` or more (the least ``|range_log|``; module doc)."""
         best = ev.best()
         if best is None or self.appearances_of is None:
             return best
-        near = []
-        for v in neighbours_of(best.vertex):
-            if ev.votes_for(v) >= max(self.params.min_inliers, NEAR_SHARE * best.inliers):
-                ver = self.verify(ev, v)
-                near += [ver] if ver.accepted and ver.inliers >= NEAR_SHARE * best.inliers else []
+        near = [ver for ver in self._neighbour_views(ev, best, neighbours_of)
+                if ver.accepted and ver.inliers >= NEAR_SHARE * best.inliers]
         if not near:
             return best
         appearances_of = self.appearances_of
@@ -323,6 +331,20 @@ class Localizer:
             return abs(range_log(ev.query, ver, appearances_of(ver.vertex)))
         other = min(near, key=off)
         return other if off(other) <= off(best) - NEAR_MARGIN else best
+
+    def _neighbour_views(self, ev: Evidence, best: Verification,
+                         neighbours_of: Callable[[int], Iterable[int]]) -> list[Verification]:
+        """``best``'s graph neighbours verified the way it was: on their own pairs from the DB's
+        votes (those with ``min_inliers`` votes and :data:`NEAR_SHARE` of its inliers), or, when
+        ``best`` was matched image to image (its place's votes split, and so do its neighbours'),
+        image to image too: the :data:`NEAR_DIRECT` best-voted with ``min_direct_votes``."""
+        neighbours = list(neighbours_of(best.vertex))
+        if not best.direct:
+            return [self.verify(ev, v) for v in neighbours
+                    if ev.votes_for(v) >= max(self.params.min_inliers, NEAR_SHARE * best.inliers)]
+        voted = sorted((v for v in neighbours if ev.votes_for(v) >= self.min_direct_votes),
+                       key=lambda v: (-ev.votes_for(v), v))
+        return [self.verify_direct(ev, v) for v in voted[:NEAR_DIRECT]]
 
     def twin(self, ev: Evidence, best: Verification,
              neighbours_of: Callable[[int], Iterable[int]]) -> Verification | None:

@@ -198,14 +198,22 @@ def test_place_rule_keeps_one_entry_per_landmark_where_the_paper_rule_duplicates
     assert place_pass > paper_pass + 0.04
 
 
-def test_the_place_is_the_nearest_keyframe_by_the_features_range(make_mapper: MapperFactory,
+@pytest.mark.parametrize("path", ["voted", "direct"])
+def test_the_place_is_the_nearest_keyframe_by_the_features_range(path: str, make_mapper: MapperFactory,
                                                                   world: CorridorWorld) -> None:
     """Keyframes 0.5 m apart down a corridor see the same walls and verify with about the same
     inliers, so the most inliers picks the keyframe nearest the robot (within 0.25 m) in only 5
     of these 20 views; the features' angular sizes say which keyframe stood at the robot's range
-    to the scene (Localizer.nearest)."""
+    to the scene (Localizer.nearest). ``direct``: no vertex is verified on its votes
+    (``max_candidates`` 0), only image to image, and the whole map's matching is stricter (the
+    DB's ratio 0.35), so the neighbours get fewer votes than half the place's direct inliers, as
+    a sparse place's do whose votes split: they are matched image to image too, and the nearest
+    is chosen as well (issue 12; without that, 6 of these 20 views took the nearest keyframe)."""
     m = make_mapper()
     build_corridor(m, world, [0.5 * k for k in range(13)])
+    if path == "direct":
+        m.localizer.max_candidates = 0
+        m.db.ratio = 0.35
     rng = np.random.default_rng(7)
     most_inliers = nearest = 0
     for z in rng.uniform(0.3, 5.7, 20):
@@ -213,6 +221,7 @@ def test_the_place_is_the_nearest_keyframe_by_the_features_range(make_mapper: Ma
         res = m.localize(view.features, camera=CAM_OTHER)
         best = m.localizer.localize(m.query(view.features, CAM_OTHER), m.n_vertices)[1]
         assert res.ok and best is not None and best.best() is not None
+        assert best.best().direct == (path == "direct")  # type: ignore[union-attr]
         nearest += abs(_z(m, res.vertex) - z) <= 0.25
         most_inliers += abs(_z(m, best.best().vertex) - z) <= 0.25  # type: ignore[union-attr]
     assert most_inliers <= 6 and nearest >= 10, (most_inliers, nearest)
