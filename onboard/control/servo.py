@@ -48,12 +48,16 @@ comes from ``obs.t``. The stages, with the paper's laws and the error signals of
 
 Ending a stage: its error below its threshold for ``control.settle_ticks`` consecutive ticks
 (e_au: ``e_au_threshold_px``; e_au - e_du and err_rot: ``e_diff_threshold_px``; Err_pix:
-``err_pix_threshold_px``; phi: ``phi_threshold_deg``). Past the paper, stage 3 and the RETURN
-leg also end at their time limit when the mean Err_pix of their last ``NOISE_WINDOW`` ticks is
-within ``NOISE_SIGMAS`` standard errors of zero: on a goal seen with 15-30 inliers Err_pix is
-noise of several pixels from tick to tick, the robot dithers about where the view puts the goal,
-and three ticks in a row below the threshold may never come (the hard campaign's missions 19, 23
-and 45 timed out this way 3.5-5.4 cm from the goal, three times each, and were lost).
+``err_pix_threshold_px``; phi: ``phi_threshold_deg``). Past the paper, stage 3 also ends at its
+time limit when the mean Err_pix of its last ``NOISE_WINDOW`` ticks is within ``NOISE_SIGMAS``
+standard errors of zero: on a goal seen with 15-30 inliers Err_pix is noise of several pixels
+from tick to tick, the robot dithers about where the view puts the goal, and three ticks in a
+row below the threshold may never come (the hard campaign's missions 19, 23 and 45 timed out
+this way 3.5-5.4 cm from the goal, three times each, and were lost). Not stage 4's RETURN leg:
+its time limit is stage 4's, mostly spent on the other legs, and a RETURN that dithers there
+stands off the goal sideways, which Err_pix does not see; timing out re-plans, and the servo
+starts again from stage 1 (the hard campaign's missions 5 and 34 claimed goals 0.41 and 0.24 m
+off when it ended as converged).
 
 Noisy epipoles (the paper saw them jitter on the real robots): the epipole errors (stages 1, 2
 and the realign test) are smoothed by an exponential moving average (``control.filter_alpha``;
@@ -104,7 +108,7 @@ ADVANCE_SPEED_M_S = 0.1
 ADVANCE_TOLERANCE_M = 1e-3
 #: an epipole error within this many standard deviations of its filtered mean counts as zero
 NOISE_SIGMAS = 3.0
-#: stage 3 and the RETURN leg at their time limit: the errors of their last this many ticks tell
+#: stage 3 at its time limit: the errors of its last this many ticks tell
 #: whether the servo dithers about its zero (converged as well as the view can tell) or still
 #: has a way to go; fewer than NOISE_MIN_TICKS of them tell nothing
 NOISE_WINDOW = 30
@@ -213,7 +217,7 @@ class ServoState:
     heading: Average = Average()  # stage 3: e_au of the heading line (px), for realigning
     realign_ticks: int = 0  # stage 3: consecutive ticks with the goal significantly off the line
     yaw: Samples = Samples()  # stage 3 / RETURN: estimates of the camera's (constant) yaw error (rad)
-    recent: tuple[float, ...] = ()  # stage 3 / RETURN: the errors of the last NOISE_WINDOW ticks (px)
+    recent: tuple[float, ...] = ()  # stage 3: the errors of the last NOISE_WINDOW ticks (px)
     realigning: bool = False  # back in stage 1 from stage 3
     hold_heading: bool = False  # stage 3 never realigns: the caller gave up on stage 1's line
     line_end: float = math.nan  # stage 1: the end of the goal's line chosen for the heading (camera frame, rad)
@@ -403,12 +407,12 @@ class FourStageServo:
                        travelled_m=0.0)
 
     def _within_noise(self, st: ServoState) -> bool:
-        """At the time limit of stage 3 or the RETURN leg: the mean of the last ticks' errors is
-        within NOISE_SIGMAS standard errors of zero (or within the threshold). On a view seen
-        with few inliers Err_pix is noise of several pixels from tick to tick, and three ticks in a
-        row below ``err_pix_threshold_px`` may never come, while the robot dithers about the goal;
-        a servo still on its way has errors of one sign, and times out as before."""
-        if not (st.stage == Stage.TRANSLATE or st.leg == Leg.RETURN) or len(st.recent) < NOISE_MIN_TICKS:
+        """At stage 3's time limit: the mean of the last ticks' errors is within NOISE_SIGMAS
+        standard errors of zero (or within the threshold). On a view seen with few inliers Err_pix
+        is noise of several pixels from tick to tick, and three ticks in a row below
+        ``err_pix_threshold_px`` may never come, while the robot dithers about the goal; a servo
+        still on its way has errors of one sign, and times out as before (module doc: not RETURN)."""
+        if st.stage != Stage.TRANSLATE or len(st.recent) < NOISE_MIN_TICKS:
             return False
         mean = statistics.fmean(st.recent)
         sem = statistics.pstdev(st.recent) / math.sqrt(len(st.recent))
@@ -432,7 +436,7 @@ class FourStageServo:
             return Command(math.copysign(speed, remaining), 0.0, 0.0), replace(st, error=remaining)
         if st.leg == Leg.RETURN:
             err, st = self._err_pix(obs, st)
-            st = replace(st, error=err, recent=(*st.recent, err)[-NOISE_WINDOW:])
+            st = replace(st, error=err)
             return Command(-self.cfg.k3 * st.error, 0.0, 0.0), self._settle(
                 st, abs(st.error) < self.cfg.err_pix_threshold_px, lambda done: self._translated(done, obs.phi))
         st = replace(st, error=obs.err_rot)
@@ -455,7 +459,7 @@ class FourStageServo:
         return then(st) if callable(then) else self._enter(st, then)
 
     def _next_leg(self, st: ServoState, leg: Leg) -> ServoState:
-        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average(), recent=())
+        return replace(st, leg=leg, settled_ticks=0, error=math.nan, filtered=Average())
 
     def _enter(self, st: ServoState, stage: Stage) -> ServoState:
         resume = stage == Stage.TRANSLATE and st.realigning  # keeps the yaw estimate (see _rotate_robot)

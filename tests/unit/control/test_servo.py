@@ -254,20 +254,24 @@ def run_to_the_time_limit(state: ServoState, errors: list[float], timeout_s: flo
 
 
 @pytest.mark.parametrize("stage, leg, after", [(Stage.TRANSLATE, None, Stage.ALIGN_ROBOT),
-                                               (Stage.ALIGN_ROBOT, Leg.RETURN, Stage.DONE)])
-def test_err_pix_dithering_about_zero_at_the_time_limit_has_converged_one_sign_times_out(
+                                               (Stage.ALIGN_ROBOT, Leg.RETURN, Stage.TIMED_OUT)])
+def test_err_pix_dithering_about_zero_at_stage_3s_time_limit_has_converged_one_sign_times_out(
         stage: Stage, leg: Leg | None, after: Stage) -> None:
-    """Stage 3 and stage 4's RETURN leg on a weakly seen goal: Err_pix is noise of 8 px from tick
-    to tick (seeded), so three ticks in a row below the 0.5 px threshold practically never come.
-    About zero, the servo is where the view says the goal is: at the time limit the stage ends
-    as if settled. About +20 px (the robot still on its way, or stuck), it times out as before."""
+    """Stage 3 on a weakly seen goal: Err_pix is noise of 8 px from tick to tick (seeded), so
+    three ticks in a row below the 0.5 px threshold practically never come. About zero, the
+    servo is where the view says the goal is: at the time limit the stage ends as if settled.
+    About +20 px (the robot still on its way, or stuck), it times out as before. Stage 4's RETURN
+    leg times out either way: dithering there, the robot may stand off the goal sideways (the
+    hard campaign's missions 5 and 34 claimed goals 0.41 and 0.24 m off), and a re-plan starts
+    the servo again from stage 1."""
     timeout = 5.0
     ticks = int(timeout / DT) + 5
     noise = np.random.default_rng(7).normal(0.0, 8.0, ticks)
     n = CFG.settle_ticks
     assert not any((np.abs(noise[k:k + n]) < CFG.err_pix_threshold_px).all() for k in range(ticks - n + 1))
     dithering = run_to_the_time_limit(in_stage(stage, leg=leg), list(noise), timeout)
-    assert dithering.stage == after and dithering.failed_in is None
+    assert dithering.stage == after
+    assert dithering.failed_in == (None if after != Stage.TIMED_OUT else stage)
     on_its_way = run_to_the_time_limit(in_stage(stage, leg=leg), list(noise + 20.0), timeout)
     assert on_its_way.stage == Stage.TIMED_OUT and on_its_way.failed_in == stage
 
