@@ -399,8 +399,8 @@ class FourStageServo:
                                  lambda done: self._translated(done, obs.phi))
 
     def _translated(self, st: ServoState, phi: float) -> ServoState:
-        """Stage 3 (or stage 4's RETURN leg) has brought the camera to the goal: the next stage."""
-        if st.stage == Stage.ALIGN_ROBOT or not self.cfg.align_robot:
+        """Stage 3 has brought the camera to the goal: stage 4 (its first leg), or DONE without it."""
+        if not self.cfg.align_robot:
             return self._enter(st, Stage.DONE)
         leg = Leg.ADVANCE if self.robot.has_offset else Leg.ROTATE
         return replace(self._enter(st, Stage.ALIGN_ROBOT), leg=leg, advance_m=self._advance_length(phi),
@@ -438,7 +438,7 @@ class FourStageServo:
             err, st = self._err_pix(obs, st)
             st = replace(st, error=err)
             return Command(-self.cfg.k3 * st.error, 0.0, 0.0), self._settle(
-                st, abs(st.error) < self.cfg.err_pix_threshold_px, lambda done: self._translated(done, obs.phi))
+                st, abs(st.error) < self.cfg.err_pix_threshold_px, Stage.DONE)
         st = replace(st, error=obs.err_rot)
         # phi' = -k5 phi relative to the robot, camera' = -k4 Err_pix in the world (see _output)
         cmd = Command(0.0, self.cfg.k5 * obs.phi, -self.cfg.k4 * st.error)

@@ -74,7 +74,7 @@ NEAR_MARGIN = 0.05
 #: best-voted). Measured (issue 12, hard world, the other robot's views at 300 random poses in
 #: each robot's map, bench places' draw, seeds 3 and 4): places 1.0-4.7 m from the robot 18 of 389
 #: taken -> 10 of 386, the median distance to the place 0.31-0.33 -> 0.25-0.30 m; localize 64-73 ->
-#: 87-95 ms of CPU per view there (all neighbours: 9 -> 4 of 180 on seed 3, at 112-140 ms; 3: 9 -> 5)
+#: 76-95 ms of CPU per view there (all neighbours: 9 -> 4 of 180 on seed 3, at 112-140 ms; 3: 9 -> 5)
 NEAR_DIRECT = 5
 #: perceptual aliasing: a building repeats its fixtures (doors, radiators, extinguishers along a
 #: wall), and a view of one verifies at its twin as well. A place is refused as ``ambiguous`` when
