@@ -256,6 +256,13 @@ class ControlConfig:
     hop_max_m: float = spec(1.0, lo=0.0, hi=10.0,
                             doc="a waypoint the servo cannot find or converge on is driven to by odometry when "
                                 "the mapping run put it within this of the last waypoint reached; 0 = re-plan")
+    # issue 12, the hard campaign's mission 28: a Create settled 0.69 m behind a P3-AT's goal view
+    # down a corridor (Err_pix 0 +- 2 px there). Standing still, the median over 10 frames of the
+    # metric baseline put goal cameras 0.2-0.5 m away within 1-2 cm (0.7 m: 0.82)
+    goal_offset_m: float = spec(0.07, lo=0.0, hi=10.0,
+                                doc="at the goal, when the cameras' heights differ: a settled servo whose metric "
+                                    "baseline puts the goal camera farther than this drives the rest by odometry "
+                                    "and servos again; 0 = never")
     filter_alpha: float = spec(0.3, lo=0.01, hi=1.0, doc="EMA weight of each new epipole sample; 1 = no filter")
     err_pix: Literal["flow", "max"] = spec("flow", doc="stage 3 Err_pix: FOE-signed mean disparity, or the paper's max")
     hold_camera_stage1: bool = spec(True, doc="stage 1 pans against the turn so the view stays (paper: false)")

@@ -54,6 +54,16 @@ Signals (paper III-B), all horizontal, all in the actual camera's level pixels:
   only speaks from about 0.3 m away. ``err_scale``: the Err_pix that vote implies for a scene
   at one depth, ``-(sum g^2 / sum |g|) scale_vote / cos(phi)`` (the flow vote of a translation
   ``lam`` with ``lam cos(phi) / Z = scale_vote``), so stage 3 may use it in Err_pix's place.
+* ``desired_ahead_m``, ``desired_left_m``: where the desired camera's centre is, in metres, ahead
+  of the actual camera along its level optical axis and to its left (past the paper). E fixes the
+  baseline's direction ``c`` only, but two robots' cameras at known, different heights fix its
+  length: the desired centre lies ``dh = h_d - h_a`` above the actual one, so ``c`` scaled by
+  ``dh / -c_y`` (y points down) is the metric baseline. Both signals above vanish together near a
+  goal seen down a corridor (the disparities of far features are below their noise: 0.7 m behind
+  a goal in the hard world Err_pix read 0 to -6 px with noise of +-20), while this length does not
+  depend on depth. NaN unless the heights differ by ``MIN_HEIGHT_DIFFERENCE_M`` and the baseline
+  rises at least ``MIN_VERTICAL_SHARE`` of its length the way ``dh`` says (a flatter one makes
+  its length noise; one of the wrong sign is a wrong E).
 """
 
 from __future__ import annotations
@@ -76,6 +86,11 @@ MIN_HORIZONTAL_BASELINE = 0.1
 
 #: fewest matches the feature errors are averaged over
 MIN_FEATURES = 5
+#: the two cameras' heights must differ by this (m) for the metric baseline (see the module docstring)
+MIN_HEIGHT_DIFFERENCE_M = 0.05
+#: the unit baseline's vertical share that a metric baseline needs: its horizontal length is then at
+#: most sqrt(1 - s^2) / s = 4.9 times the height difference
+MIN_VERTICAL_SHARE = 0.2
 
 NAN = float("nan")
 
@@ -104,6 +119,8 @@ class ServoObservation:
     scale_vote: float = NAN  # median log angular-size ratio desired/actual (+ = desired nearer the scene)
     scale_sigma: float = NAN  # standard error of scale_vote
     err_scale: float = NAN  # Err_pix implied by scale_vote, px (negative = goal ahead)
+    desired_ahead_m: float = NAN  # the desired camera's centre ahead of the actual one (level axis), m
+    desired_left_m: float = NAN  # ... and to its left, m
     #: rows of the matches given to :func:`observe` that the two-view geometry kept as inliers
     #: (what a live view marks; not a signal, so not compared)
     inlier_index: NDArray[np.intp] = field(default_factory=lambda: np.zeros(0, np.intp), compare=False, repr=False)
@@ -123,6 +140,11 @@ class ServoObservation:
         return self.yaw_R if math.isfinite(self.yaw_R) else self.yaw_error
 
     @property
+    def metric(self) -> bool:
+        """The desired camera's position is known in metres (``desired_ahead_m``, ``desired_left_m``)."""
+        return math.isfinite(self.desired_ahead_m)
+
+    @property
     def e_diff(self) -> float:
         """Stage 2's error e_au - e_du in its angular form f tan(yaw_error) (px)."""
         return self.fx * math.tan(self.yaw_error)
@@ -136,7 +158,7 @@ def servo_params(cfg: Config) -> RansacParams:
 
 def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraModel, phi: float, t: float,
             params: RansacParams, *, focal_b: float | None = None, two_view: TwoView | None = None,
-            log_scale: NDArray[np.floating] | None = None) -> ServoObservation:
+            log_scale: NDArray[np.floating] | None = None, height_b: float | None = None) -> ServoObservation:
     """Error signals from matched canonical coordinates (actual ``xa``, desired ``xb``, both (N, 2)).
 
     ``camera`` is the *actual* robot's camera (its fx is the pixel unit); ``focal_b`` the desired
@@ -144,6 +166,8 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
     with NaN (rays behind a level camera) are dropped before the estimate. Pass ``two_view`` when
     it was already estimated on exactly these rows. ``log_scale``: per match, the log of the
     desired over the actual keypoint's angular size (gives ``scale_vote`` and ``err_scale``).
+    ``height_b``: the desired camera's height (m; with ``camera.height_m`` it gives the metric
+    ``desired_ahead_m`` and ``desired_left_m``).
     """
     xa = np.asarray(xa, np.float64).reshape(-1, 2)
     xb = np.asarray(xb, np.float64).reshape(-1, 2)
@@ -175,6 +199,8 @@ def observe(xa: NDArray[np.floating], xb: NDArray[np.floating], camera: CameraMo
         base.update(_scale_errors(ls[mask], ua, f, phi))
     if two_view.status == "ok" and c is not None and tb is not None:
         base.update(_epipole_errors(c, tb, f, phi))
+        if height_b is not None:
+            base.update(_metric_baseline(c, height_b - camera.height_m))
     return ServoObservation(**base)  # type: ignore[arg-type]
 
 
@@ -233,6 +259,14 @@ def _scale_errors(log_scale: NDArray[np.float64], ua: NDArray[np.float64], f: fl
     lever = float((g * g).sum() / max(float(np.abs(g).sum()), 1e-300))
     err = -lever * vote / cos_phi if abs(cos_phi) > 1e-6 else NAN
     return {"scale_vote": vote, "scale_sigma": sigma, "err_scale": err}
+
+
+def _metric_baseline(c: NDArray[np.float64], dh: float) -> dict[str, float]:
+    """The desired centre in metres from the unit baseline ``c`` and the height difference ``dh``."""
+    if abs(dh) < MIN_HEIGHT_DIFFERENCE_M or -float(c[1]) * math.copysign(1.0, dh) < MIN_VERTICAL_SHARE:
+        return {}
+    scale = dh / -float(c[1])
+    return {"desired_ahead_m": float(c[2]) * scale, "desired_left_m": -float(c[0]) * scale}
 
 
 def _epipole_errors(c: NDArray[np.float64], tb: NDArray[np.float64], f: float, phi: float) -> dict[str, float]:

@@ -12,7 +12,10 @@ cannot settle (the baseline is noise a few centimetres from the goal) keeps the 
 waypoint whose view the servo cannot find or converge on is driven to by odometry from the last
 waypoint reached (:mod:`~onboard.navigation.hop`) before the robot re-plans; and the goal counts
 as reached only when the servo's last stage saw its view verify (``control.goal_min_inliers``,
-the median inliers of the frames that stage could use), else the robot re-plans.
+the median inliers of the frames that stage could use), else the robot re-plans; and where it
+was taken by a camera at another height, only where the metric baseline of the settled servo's
+views puts the goal camera within ``control.goal_offset_m``, else the robot drives the rest by
+odometry and servos again (:meth:`NavigationMode._goal_offset`).
 
 Each tick grabs the latest frame and offers it to the perception worker with the job of the
 current phase (:meth:`NavigationMode.perceive`: what the frame tells that phase, a
@@ -48,6 +51,7 @@ from onboard.control.observation import ServoObservation, servo_params
 from onboard.control.servo import FourStageServo, ServoState, Stage
 from onboard.control.unicycle import STOP, Command, UnicycleParams
 from onboard.drivers.base import Frame, Pose2D
+from onboard.drivers.odometry import compose_pose
 from onboard.errors import PlanningError, SafetyStop
 from onboard.loop import Tick
 from onboard.navigation.hop import Anchor, base_for_camera, camera_in_odometry
@@ -89,6 +93,13 @@ class NavigationMode:
     HOP_SPEED_M_S = 0.15
     HOP_RATE_RAD_S = 0.5
     HOP_MAX_S = 30.0
+    #: the goal's metric check (control.goal_offset_m): over the last GOAL_OFFSET_FRAMES usable
+    #: views of the settled servo's last stage, at least GOAL_OFFSET_MIN_METRIC of them metric
+    #: (standing still, the median of 10 put goal cameras 0.2-0.5 m away within 1-2 cm in the hard
+    #: world); at most GOAL_CORRECTIONS drives per goal
+    GOAL_OFFSET_FRAMES = 15
+    GOAL_OFFSET_MIN_METRIC = 5
+    GOAL_CORRECTIONS = 2
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
                  goal_label: str = "goal", max_replans: int = 3,
@@ -133,6 +144,12 @@ class NavigationMode:
         #: the inliers of the goal's usable views in the servo's current stage: the goal is reached
         #: only on views that verify (control.goal_min_inliers, their median)
         self.goal_inliers: list[int] = []
+        #: and where those views put the goal camera, in metres (ahead, left), when they could
+        self.goal_offsets: list[tuple[float, float] | None] = []
+        #: the hop under way is a metric correction at the goal (not a hop to a waypoint); and how
+        #: many the current goal had
+        self.correcting = False
+        self.goal_corrections = 0
         self.back_off: BackOff | None = None
         #: the last waypoint the servo reached on this route, tying the mapping run's odometry to
         #: this robot's; and the hop under way to a waypoint, from it
@@ -183,7 +200,7 @@ class NavigationMode:
         if not 0 <= vertex < self.mapper.n_vertices:
             return f"vertex {vertex} is not in the map (0..{self.mapper.n_vertices - 1})"
         self.goal_query, self.goal_label, self.goal_vertex = self.mapper.view_of(vertex), f"vertex {vertex}", vertex
-        self.heading_waived = False
+        self.heading_waived, self.goal_corrections = False, 0
         self.waypoints, self.sweep = [], None
         self.phase = Phase.LOCALIZE
         self.epoch += 1  # a route in flight was planned to the old goal
@@ -451,7 +468,7 @@ class NavigationMode:
         self.state = self.servo.initial_state()
         self.passing = 0
         self.check_next = False
-        self.goal_inliers = []
+        self.goal_inliers, self.goal_offsets = [], []
 
     def _follow(self, percept: Percept, tick: Tick) -> tuple[Command, str | None, int]:
         target = self.waypoints[0]
@@ -471,9 +488,10 @@ class NavigationMode:
         event = None
         if target.final:  # the usable views of the goal the servo's current stage steered on
             if self.state.stage not in (before, Stage.DONE):
-                self.goal_inliers = []  # this frame ended the stage before
+                self.goal_inliers, self.goal_offsets = [], []  # this frame ended the stage before
             elif obs.usable:
                 self.goal_inliers.append(obs.inliers)
+                self.goal_offsets.append((obs.desired_ahead_m, obs.desired_left_m) if obs.metric else None)
         if before == Stage.TRANSLATE and self.state.stage == Stage.ROTATE_ROBOT and _can_pass(self.waypoints):
             # stage 3 lost the waypoint's line, most often a few centimetres from it, where the line
             # is noise and re-aligning to it cycles: pass it if the next one verifies (the next frame tells)
@@ -499,6 +517,9 @@ class NavigationMode:
                    f"({self.control.goal_min_inliers})")
             log.info("%s; re-planning", why)
             return STOP, self._replan(why), obs.matches
+        offset = self._goal_offset() if self.state.done else None
+        if offset is not None:
+            return STOP, self._correct(offset), obs.matches
         if reached:
             self.waypoints.pop(0)
             self.outcome.waypoints += 1
@@ -551,6 +572,38 @@ class NavigationMode:
         """The median inliers of the goal's usable views in the servo's current stage (0: none)."""
         return float(np.median(self.goal_inliers)) if self.goal_inliers else 0.0
 
+    def _goal_offset(self) -> tuple[float, float] | None:
+        """Where the settled servo's last views put the goal camera (m, ahead and left of this
+        one), when it is measured, farther than ``control.goal_offset_m`` and near enough to
+        drive blind (``control.hop_max_m``), with corrections left; else None (the goal stands).
+
+        The paper's servo ends on image errors, and near a goal seen down a corridor Err_pix is
+        below its noise half a metre away; the metric baseline (two cameras at known, different
+        heights, :mod:`~onboard.control.observation`) is not."""
+        if self.control.goal_offset_m <= 0.0 or self.goal_corrections >= self.GOAL_CORRECTIONS:
+            return None
+        metric = [o for o in self.goal_offsets[-self.GOAL_OFFSET_FRAMES:] if o is not None]
+        if len(metric) < self.GOAL_OFFSET_MIN_METRIC:
+            return None
+        ahead, left = float(np.median([o[0] for o in metric])), float(np.median([o[1] for o in metric]))
+        off = math.hypot(ahead, left)
+        return (ahead, left) if self.control.goal_offset_m < off <= self.control.hop_max_m else None
+
+    def _correct(self, offset: tuple[float, float]) -> str:
+        """Drive by odometry to where the metric baseline puts the goal camera (``offset``: ahead,
+        left of the camera, m), the camera keeping its heading; there the servo starts over."""
+        mount = self.robot.cfg.camera.mount
+        camera = camera_in_odometry(self.robot.base.odometry(), self.robot.pan.angle(), mount)
+        log.info("%s: the goal camera is %.2f m ahead and %.2f m left of the settled servo's; driving there",
+                 self.waypoints[0].label, *offset)
+        self.outcome.corrections += 1
+        self.goal_corrections += 1
+        goal = base_for_camera(compose_pose(camera, Pose2D(offset[0], offset[1], 0.0)), mount)
+        self.hop, self.correcting = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S), True
+        self.robot.pan.set_target(0.0)
+        self.phase = Phase.HOP
+        return "correct"
+
     def _hop_or_replan(self, why: str) -> str:
         """The current waypoint's view cannot be followed (``why``): drive to it by odometry when
         the last waypoint reached ties its mapping run to this robot's odometry and it lies within
@@ -562,7 +615,7 @@ class NavigationMode:
         goal = base_for_camera(self.anchor.camera_at(target.pose), self.robot.cfg.camera.mount)
         log.info("%s: %s; driving to it by odometry from vertex %d", target.label, why, self.anchor.vertex)
         self.hopped.add(target.label)
-        self.hop = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S)
+        self.hop, self.correcting = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S), False
         self.robot.pan.set_target(0.0)
         self.sweep = None
         self.phase = Phase.HOP
@@ -580,14 +633,16 @@ class NavigationMode:
             return cmd, None
         if not self.hop.arrived:
             return STOP, self._replan(f"{self.waypoints[0].label}: the hop timed out after {self.HOP_MAX_S:g} s")
-        self.outcome.hops += 1
-        self.hop = None
+        event = "corrected" if self.correcting else "hopped"
+        if not self.correcting:
+            self.outcome.hops += 1
+        self.hop, self.correcting = None, False
         if not self.waypoints[0].final:
             self.vertex = self.waypoints.pop(0).vertex
         self._restart_servo()
         self.check_next = _can_pass(self.waypoints)
         self.phase = Phase.FOLLOW
-        return STOP, "hopped"
+        return STOP, event
 
     def _replan(self, why: str) -> str:
         """Localize globally again and re-plan, up to max_replans times; then the run fails."""

@@ -32,6 +32,9 @@ class NavigationOutcome:
     skipped: int = 0
     #: waypoints driven to by odometry from the last one reached (the servo could not follow their view)
     hops: int = 0
+    #: drives by odometry the rest of the way to the goal camera, where the metric baseline put it
+    #: farther than control.goal_offset_m from the camera of a servo that had settled
+    corrections: int = 0
     bumps: int = 0
     #: wheel stalls held long enough to stop the base (backed away from like a bump)
     stalls: int = 0

@@ -18,7 +18,10 @@ of the actual camera by ``d = d_theta + d_phi`` (base plus pan) moves the paper'
 * stage 3, ``Err_pix``: the yaw is already removed from it (``err_pix0 - yaw err_pix_per_yaw``),
   so a rotation leaves it; the translation since capture would need the scene's depth and is not
   corrected: the age bound (``control.max_observation_age_s``) stops the motion instead;
-* stage 4, ``phi``: the pan angle now.
+* stage 4, ``phi``: the pan angle now;
+* the desired camera's metric position (``desired_ahead_m``, ``desired_left_m``): it turns by
+  ``-d`` in the camera's frame (the pan axis's own motion, a few centimetres with an offset
+  mount, is not corrected).
 """
 
 from __future__ import annotations
@@ -72,9 +75,12 @@ def aged(obs: ServoObservation, d_theta: float, phi_now: float) -> ServoObservat
     f = obs.fx
     bearing = obs.bearing - d_theta
     e_au = -f * math.tan(bearing - phi_now) if math.isfinite(bearing) else obs.e_au
+    cos_d, sin_d = math.cos(d), math.sin(d)  # the camera turned left by d: what was ahead is now to the right
     return replace(obs, phi=phi_now, bearing=bearing, e_au=e_au, yaw_error=obs.yaw_error + d,
                    yaw_R=obs.yaw_R + d, err_pix0=obs.err_pix0 + d * obs.err_pix_per_yaw,
-                   err_rot=f * math.tan(math.atan(obs.err_rot / f) + d))
+                   err_rot=f * math.tan(math.atan(obs.err_rot / f) + d),
+                   desired_ahead_m=obs.desired_ahead_m * cos_d + obs.desired_left_m * sin_d,
+                   desired_left_m=obs.desired_left_m * cos_d - obs.desired_ahead_m * sin_d)
 
 
 def observe_target(view: View, phi: float, t: float, target: Target, camera: CameraModel, params: RansacParams,
@@ -86,5 +92,5 @@ def observe_target(view: View, phi: float, t: float, target: Target, camera: Cam
     f = view.features
     size = camera.angular_size(f.xy[ia], f.scale[ia])
     obs = observe(view.query.canonical[ia], target.canonical[ib], camera, phi, t, params,
-                  focal_b=target.focal, log_scale=np.log(target.angular_size[ib] / size))
+                  focal_b=target.focal, log_scale=np.log(target.angular_size[ib] / size), height_b=target.height_m)
     return obs, FeatureMarks(view, ia, ia[obs.inlier_index])

@@ -94,8 +94,8 @@ def goal_and_final(result: MissionResult) -> tuple[U8, list[str]]:
         texts += caption.texts
     h = max(t.shape[0] for t in tiles)
     row = np.hstack([cv2.copyMakeBorder(t, 0, h - t.shape[0], 0, 0, cv2.BORDER_CONSTANT, value=WHITE) for t in tiles])
-    footer = Caption(row.shape[1], [f"{result.navigator} after navigating to the {result.mapper}'s view: "
-                                    f"{verdict(result)}",
+    footer = Caption(row.shape[1], [f"{result.navigator} after navigating to the {result.mapper}'s view:",
+                                    verdict(result),
                                     f"(success: within {100 * SUCCESS_POSITION_M:g} cm and {SUCCESS_HEADING_DEG:g} deg "
                                     f"of the goal camera on the floor plane)"], columns=1)
     image = stack(row, footer.render())

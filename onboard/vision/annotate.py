@@ -118,7 +118,8 @@ def _swatch(image: U8, x: int, y: int, entry: LegendEntry) -> None:
 
 @dataclass
 class Caption:
-    """A white strip of text lines and legend rows, ``width`` pixels wide, to stack under a picture."""
+    """A white strip of text lines and legend rows, ``width`` pixels wide, to stack under a picture;
+    a line wider than the strip wraps at its spaces (no text runs off the edge)."""
 
     width: int
     lines: Sequence[str] = ()
@@ -128,10 +129,11 @@ class Caption:
 
     def render(self) -> U8:
         row_h, pad = 20, 8
-        rows = len(self.lines) + -(-len(self.legend) // max(1, self.columns))
+        lines = [part for line in self.lines for part in _wrap(line, self.width - 2 * pad)]
+        rows = len(lines) + -(-len(self.legend) // max(1, self.columns))
         image = np.full((pad * 2 + row_h * rows, self.width, 3), 255, np.uint8)
         y = pad
-        for line in self.lines:
+        for line in lines:
             cv2.putText(image, line, (pad, y + 14), FONT, SMALL, BLACK, 1, cv2.LINE_AA)
             self.texts.append(line)
             y += row_h
@@ -143,6 +145,19 @@ class Caption:
             cv2.putText(image, entry.text, (x + 32, yy + 14), FONT, SMALL, BLACK, 1, cv2.LINE_AA)
             self.texts.append(entry.text)
         return image
+
+
+def _wrap(line: str, width: int) -> list[str]:
+    """``line`` split at spaces into pieces at most ``width`` pixels wide in the caption font
+    (a single word wider than that stays whole)."""
+    pieces: list[str] = []
+    for word in line.split(" "):
+        joined = f"{pieces[-1]} {word}" if pieces else word
+        if pieces and cv2.getTextSize(joined, FONT, SMALL, 1)[0][0] <= width:
+            pieces[-1] = joined
+        else:
+            pieces.append(word)
+    return pieces or [line]
 
 
 def stack(*images: U8) -> U8:

@@ -48,7 +48,7 @@ def test_draw_writes_the_pair_over_a_legend_and_the_numbers(pair: tuple[Path, Pa
     fa, fb = ex.extract(img_a), ex.extract(img_b)
     pg = pair_geometry(fa, fb, RansacParams.from_config(cfg.vision), cfg.vision.ratio, cam, cam)
     _, texts = pair_picture(img_a, img_b, fa, fb, pg, doc, ("a.png", "b.png"), cfg.vision.ransac_method)
-    text = "\n".join(texts)
+    text = " ".join(texts)  # a caption line wider than the picture wraps at a space
     for needle in ("inlier match", "outlier match", "epipolar line", "epipole", "left A: a.png", "right B: b.png",
                    f"{doc['matches']} ratio-test matches, {doc['inliers']} inliers",
                    f"epipole in A ({doc['epipole_a'][0]:.1f}, {doc['epipole_a'][1]:.1f}) px",

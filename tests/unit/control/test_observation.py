@@ -25,13 +25,13 @@ def _points(rng: np.random.Generator, n: int = 400) -> np.ndarray:
 
 
 def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0, noise: float = 0.0,  # type: ignore[no-untyped-def]
-             scales: bool = False):
+             scales: bool = False, heights: bool = False):
     """``scales``: pass each point's log range ratio as its log angular-size ratio (a patch's
-    angular size goes as one over its range)."""
+    angular size goes as one over its range). ``heights``: tell the cameras' heights."""
     rng = np.random.default_rng(seed)
     P = _points(rng)
-    cam_a = replace(ACTUAL, tilt_rad=actual.tilt_rad)
-    cam_d = replace(DESIRED, tilt_rad=desired.tilt_rad)
+    cam_a = replace(ACTUAL, tilt_rad=actual.tilt_rad, height_m=actual.height_m)
+    cam_d = replace(DESIRED, tilt_rad=desired.tilt_rad, height_m=desired.height_m)
     pa, sa = project(P, actual, cam_a)
     pd, sd = project(P, desired, cam_d)
     both = sa & sd
@@ -39,7 +39,7 @@ def _observe(actual: CameraPose, desired: CameraPose, phi: float, seed: int = 0,
     log_scale = np.log(ranges[0] / ranges[1]) if scales else None
     pa, pd = pa[both] + rng.normal(0, noise, (both.sum(), 2)), pd[both] + rng.normal(0, noise, (both.sum(), 2))
     return observe(cam_a.to_canonical(pa), cam_d.to_canonical(pd), cam_a, phi, 1.25, PARAMS, focal_b=cam_d.fx,
-                   log_scale=log_scale)
+                   log_scale=log_scale, height_b=desired.height_m if heights else None)
 
 
 def _truth(actual: CameraPose, desired: CameraPose) -> tuple[float, float]:
@@ -190,3 +190,39 @@ def test_inlier_index_names_the_rows_the_geometry_kept() -> None:
     assert 5 not in kept and len(kept & set(wrong.tolist())) <= 2
     right = set(range(len(xa))) - set(wrong.tolist()) - {5}
     assert len(kept & right) >= 0.9 * len(right)
+
+
+@pytest.mark.parametrize("dx, dy, h_actual, h_desired, yaw_deg", [
+    (0.69, 0.0, 0.30, 0.55, 0.0),  # a Create 0.69 m behind a P3-AT's goal, down the corridor
+    (0.4, -0.15, 0.30, 0.55, 20.0),
+    (-0.3, 0.2, 0.55, 0.30, -35.0),  # the P3-AT past the Create's goal: the goal camera is below
+    (0.05, -0.08, 0.30, 0.55, 10.0),  # nearly there
+])
+@pytest.mark.parametrize("noise_px, tolerance_m", [(0.0, 1e-3), (0.5, 0.04)])
+def test_two_known_camera_heights_give_the_goal_cameras_position_in_metres(
+        dx: float, dy: float, h_actual: float, h_desired: float, yaw_deg: float, noise_px: float,
+        tolerance_m: float) -> None:
+    """The metric baseline: the desired camera's centre ahead of and left of the actual one, in
+    the actual camera's level frame, from E's direction and the heights: exact without noise,
+    within 4 cm on one frame with 0.5 px (the worst of 4 seeds here: 2.7 cm)."""
+    yaw = math.radians(yaw_deg)
+    actual = CameraPose(0.0, 0.0, h_actual, yaw, math.radians(5.0))
+    desired = CameraPose(dx, dy, h_desired, 0.0, math.radians(-20.0))
+    obs = _observe(actual, desired, 0.0, seed=3, noise=noise_px, heights=True)
+    assert obs.status == "ok" and obs.metric
+    ahead = dx * math.cos(yaw) + dy * math.sin(yaw)
+    left = -dx * math.sin(yaw) + dy * math.cos(yaw)
+    assert obs.desired_ahead_m == pytest.approx(ahead, abs=tolerance_m)
+    assert obs.desired_left_m == pytest.approx(left, abs=tolerance_m)
+
+
+@pytest.mark.parametrize("dx, h_desired, heights", [
+    (0.5, 0.32, True),  # heights 2 cm apart: no scale to speak of
+    (3.0, 0.55, True),  # 3 m away, 0.25 m higher: a nearly flat baseline, its length is noise
+    (0.5, 0.55, False),  # heights not told
+])
+def test_no_metric_position_without_a_usable_height_difference(dx: float, h_desired: float, heights: bool) -> None:
+    obs = _observe(CameraPose(0.0, 0.0, 0.30, 0.0, 0.0), CameraPose(dx, 0.1, h_desired, 0.0, 0.0), 0.0,
+                   heights=heights)
+    assert obs.status == "ok" and not obs.metric
+    assert math.isnan(obs.desired_ahead_m) and math.isnan(obs.desired_left_m)

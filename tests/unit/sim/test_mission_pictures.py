@@ -3,6 +3,7 @@ which robot and camera took each view, and the final error."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 from pathlib import Path
@@ -69,6 +70,19 @@ def test_views_say_which_robot_and_camera_took_them_and_the_final_error() -> Non
     assert "create camera: 0.30 m high, tilt 0 deg, fx 290 px" in texts
     assert "p3at camera: 0.55 m high, tilt 10 deg, fx 255 px" in texts
     assert any("final camera error 1.2 cm / 0.25 deg" in t for t in texts)
+
+
+def test_a_long_failure_reason_wraps_inside_the_views_picture() -> None:
+    """A failed mission's verdict (its reason is cut at 60 characters, then the final error) is
+    wrapped at spaces: every line of the caption fits the picture, and none of the words is lost."""
+    reason = "lost: vertex 483 not found after 3 re-plans, the sweep found nothing at 7 angles"
+    result = dataclasses.replace(a_mission(), success=False, reason=reason, final_position_error_m=0.69,
+                                 final_heading_error_deg=1.33)
+    image, texts = goal_and_final(result)
+    widths = [cv2.getTextSize(t, cv2.FONT_HERSHEY_SIMPLEX, 0.45, 1)[0][0] for t in texts]
+    assert max(widths) <= image.shape[1] - 16, list(zip(texts, widths, strict=True))
+    words = " ".join(texts).split()
+    assert all(w in words for w in f"FAILED: {reason[:60]}, final camera error 69.0 cm / 1.33 deg".split())
 
 
 def test_mission_pictures_are_written(tmp_path: Path) -> None:
