@@ -598,11 +598,15 @@ class NavigationMode:
                  self.waypoints[0].label, *offset)
         self.outcome.corrections += 1
         self.goal_corrections += 1
-        goal = base_for_camera(compose_pose(camera, Pose2D(offset[0], offset[1], 0.0)), mount)
-        self.hop, self.correcting = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S), True
-        self.robot.pan.set_target(0.0)
-        self.phase = Phase.HOP
+        self._start_hop(base_for_camera(compose_pose(camera, Pose2D(offset[0], offset[1], 0.0)), mount), True)
         return "correct"
+
+    def _start_hop(self, goal: Pose2D, correcting: bool) -> None:
+        """Drive the base to odometry pose ``goal`` with the pan centred (a hop, or the goal's correction)."""
+        self.hop, self.correcting = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S), correcting
+        self.robot.pan.set_target(0.0)
+        self.sweep = None
+        self.phase = Phase.HOP
 
     def _hop_or_replan(self, why: str) -> str:
         """The current waypoint's view cannot be followed (``why``): drive to it by odometry when
@@ -615,10 +619,7 @@ class NavigationMode:
         goal = base_for_camera(self.anchor.camera_at(target.pose), self.robot.cfg.camera.mount)
         log.info("%s: %s; driving to it by odometry from vertex %d", target.label, why, self.anchor.vertex)
         self.hopped.add(target.label)
-        self.hop, self.correcting = Hop(goal, self.HOP_SPEED_M_S, self.HOP_RATE_RAD_S, self.HOP_MAX_S), False
-        self.robot.pan.set_target(0.0)
-        self.sweep = None
-        self.phase = Phase.HOP
+        self._start_hop(goal, False)
         return "hop"
 
     def _hop(self, t: float) -> tuple[Command, str | None]:
