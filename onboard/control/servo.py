@@ -251,6 +251,12 @@ class FourStageServo:
     def initial_state(self) -> ServoState:
         return ServoState()
 
+    def resume(self, lost: ServoState) -> ServoState:
+        """The view ``lost`` was lost in is found again from where it was lost (the camera did not
+        move): go on in the stage it failed in, its clock still running (its time limit holds)."""
+        assert lost.stage == Stage.LOST and lost.failed_in is not None
+        return replace(lost, stage=lost.failed_in, failed_in=None, reason="", lost_ticks=0, last_command=STOP)
+
     def step(self, obs: ServoObservation, state: ServoState) -> tuple[Command, ServoState]:
         """One tick: the saturated, ramped command for the coming tick and the next state."""
         if state.stage.terminal:

@@ -3,9 +3,11 @@
 Localize globally, plan (Dijkstra over 1/w), then servo waypoint to waypoint with the
 four-stage controller (paper III-B). A waypoint is reached when its stage 3 converges; stage 4
 runs only at the goal. Recovery as in the paper: when the view of the waypoint is lost the
-camera sweeps to find it again (:mod:`~onboard.navigation.sweep`); if that fails the robot
-declares itself lost, localizes globally (sweeping again, then turning: :mod:`~onboard.navigation.motion`)
-and re-plans. Past the paper: an intermediate waypoint is passed when the one after it already
+camera sweeps to find it again (:mod:`~onboard.navigation.sweep`; found again at the angle it
+was lost at, the servo goes on in the stage it was in:
+:meth:`~onboard.control.servo.FourStageServo.resume`); if that fails the robot declares itself
+lost, localizes globally (sweeping again, then turning: :mod:`~onboard.navigation.motion`) and
+re-plans. Past the paper: an intermediate waypoint is passed when the one after it already
 verifies; a servo that times out on a view it sees re-plans instead of sweeping; a bump backs
 the robot off and re-plans around the vertex it was driving to; at the goal, a stage 1 that
 cannot settle (the baseline is noise a few centimetres from the goal) keeps the heading; and a
@@ -666,6 +668,15 @@ class NavigationMode:
         found = obs.usable and obs.inliers >= self.link_inliers
         if found and target.vertex is not None:
             self.outcome.accepted.append((view.frame.seq, target.vertex, "found"))
+        if found and self.sweep is not None and self.sweep.at_start(phi):
+            # found again where it was lost: a few noisy frames, not a lost view; the servo goes
+            # on in its stage, the camera back where it left it (starting over from stage 1 near
+            # the goal, the hard campaign's mission 3 lost and found its goal 92 times in 470 s
+            # and never settled)
+            self.robot.pan.set_target(self.sweep.start)
+            self.phase, self.sweep = Phase.FOLLOW, None
+            self.state = self.servo.resume(self.state)
+            return "found", obs.matches
         if found or self._skip_visible(percept):
             self.phase = Phase.FOLLOW
             self.sweep = None

@@ -34,6 +34,16 @@ class Sweep:
         return self.index >= len(self.angles)
 
     @property
+    def start(self) -> float:
+        """The first angle: where the camera was when the sweep began."""
+        return self.angles[0]
+
+    def at_start(self, phi: float) -> bool:
+        """Pan angle ``phi`` is nearer the first angle than the second (a frame taken on the way,
+        or at the first angle and in after the sweep moved on)."""
+        return len(self.angles) == 1 or abs(phi - self.angles[0]) < abs(phi - self.angles[1])
+
+    @property
     def target(self) -> float:
         return self.angles[self.index]
 

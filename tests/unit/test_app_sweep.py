@@ -28,3 +28,18 @@ def test_sweep_goes_to_the_nearer_end_then_across(start_deg: float) -> None:
         assert deg[turn] == pytest.approx(nearer)
     finally:
         pan.close()
+
+
+def test_a_frame_nearer_the_first_angle_than_the_second_counts_as_where_the_sweep_started() -> None:
+    clock = iter(range(10**6))
+    pan = SimPanServo(min_deg=-90, max_deg=90, clock=lambda: float(next(clock)))
+    try:
+        sweep = Sweep.around(pan, math.radians(30.0), step_deg=25.0)
+        first, second = (math.degrees(a) for a in sweep.angles[:2])
+        assert (first, second) == (pytest.approx(30.0), pytest.approx(50.0))  # 60 deg to +90 in 3 steps
+        sweep.index = 3  # moved on: a late frame taken near the first angle still counts
+        assert sweep.at_start(math.radians(30.0)) and sweep.at_start(math.radians(39.0))
+        assert sweep.at_start(math.radians(10.0))  # the other way from the second angle
+        assert not sweep.at_start(math.radians(41.0)) and not sweep.at_start(sweep.angles[2])
+    finally:
+        pan.close()

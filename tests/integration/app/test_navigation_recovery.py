@@ -308,11 +308,11 @@ def test_view_lost_in_stage_2_exhausted_sweep_relocalizes_and_replans_to_the_goa
     reached_the_goal(run, corridor)
 
 
-def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_starts_over(
+def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_goes_on_in_stage_4(
         corridor: Corridor, reference: Run, tmp_path: Path) -> None:
     """Covered for one frame more than control.lost_ticks in stage 4 (at the goal): lost, found again
-    at the sweep's first angle (the camera has not moved), the servo runs its stages again from
-    stage 1 and ends at the goal."""
+    at the sweep's first angle (the camera has not moved), and the servo goes on in stage 4 (it
+    does not start over from stage 1) to the goal."""
     first = entered(reference, "4") + 1
     run = navigate(corridor, tmp_path, occlusions=[cover(reference, first, corridor.cfg.control.lost_ticks + 1)])
     ticks = run.log.ticks
@@ -321,7 +321,7 @@ def test_view_lost_in_stage_4_sweep_finds_it_at_once_and_the_servo_starts_over(
     assert all(t.record.stage == "sweep" for t in ticks[k:f])
     assert ticks[f].record.phi == pytest.approx(ticks[k].record.phi, abs=math.radians(0.5))
     assert phases(ticks[:k]) == phases(reference.log.ticks[:k])  # as the reference until the fault
-    assert phases(ticks[f:])[:4] == ["1", "2", "3", "4"] and phases(ticks)[-1] == "done"
+    assert phases(ticks[f:]) == ["4", "done"]
     assert run.events == ["localized", "sweep", "found", "goal"]
     assert (run.outcome.sweeps, run.outcome.replans) == (1, 0)
     reached_the_goal(run, corridor)

@@ -224,6 +224,24 @@ def test_unusable_views_stop_the_robot_and_three_in_a_row_are_lost() -> None:
     assert s.step(obs(t=1.0, err_pix=-30.0), state) == (STOP, state)  # terminal: stays
 
 
+def test_a_lost_view_found_again_resumes_its_stage_and_that_stages_time_limit_still_holds() -> None:
+    s = servo(stage_timeout_s=1.0)
+    state = in_stage(Stage.ALIGN_ROBOT, leg=Leg.RETURN, yaw=Samples((0.01,)))
+    t = 0.0
+    for _ in range(3):
+        _, state = s.step(obs(t=t, status="too_few_inliers", matches=40), state)
+        t += DT
+    assert state.stage == Stage.LOST and state.failed_in == Stage.ALIGN_ROBOT
+    resumed = s.resume(state)
+    assert (resumed.stage, resumed.leg, resumed.yaw, resumed.stage_t0) == (Stage.ALIGN_ROBOT, Leg.RETURN,
+                                                                         Samples((0.01,)), 0.0)
+    assert resumed.lost_ticks == 0 and resumed.failed_in is None and resumed.last_command == STOP
+    _, resumed = s.step(obs(t=t, err_pix=5.0), resumed)
+    assert resumed.stage == Stage.ALIGN_ROBOT  # steering again
+    _, late = s.step(obs(t=1.0 + 2 * DT, err_pix=5.0), resumed)
+    assert late.stage == Stage.TIMED_OUT and late.failed_in == Stage.ALIGN_ROBOT  # the clock ran on
+
+
 def test_too_few_matches_for_the_servo_count_as_lost_even_when_the_geometry_is_ok() -> None:
     s = servo(min_matches=30)
     _, state = s.step(obs(matches=25), s.initial_state())
