@@ -39,9 +39,10 @@ class Sweep:
         return self.angles[0]
 
     def at_start(self, phi: float) -> bool:
-        """Pan angle ``phi`` is nearer the first angle than the second (a frame taken on the way,
-        or at the first angle and in after the sweep moved on)."""
-        return len(self.angles) == 1 or abs(phi - self.angles[0]) < abs(phi - self.angles[1])
+        """Pan angle ``phi`` is within half a step of the first angle (a frame taken on the way
+        to the second, or at the first and in after the sweep moved on; the sweep crosses the
+        first angle again on its way across, and frames there count too)."""
+        return len(self.angles) == 1 or abs(phi - self.angles[0]) < abs(self.angles[1] - self.angles[0]) / 2
 
     @property
     def target(self) -> float:

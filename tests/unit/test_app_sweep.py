@@ -30,7 +30,7 @@ def test_sweep_goes_to_the_nearer_end_then_across(start_deg: float) -> None:
         pan.close()
 
 
-def test_a_frame_nearer_the_first_angle_than_the_second_counts_as_where_the_sweep_started() -> None:
+def test_a_frame_within_half_a_step_of_the_first_angle_counts_as_where_the_sweep_started() -> None:
     clock = iter(range(10**6))
     pan = SimPanServo(min_deg=-90, max_deg=90, clock=lambda: float(next(clock)))
     try:
@@ -39,7 +39,10 @@ def test_a_frame_nearer_the_first_angle_than_the_second_counts_as_where_the_swee
         assert (first, second) == (pytest.approx(30.0), pytest.approx(50.0))  # 60 deg to +90 in 3 steps
         sweep.index = 3  # moved on: a late frame taken near the first angle still counts
         assert sweep.at_start(math.radians(30.0)) and sweep.at_start(math.radians(39.0))
-        assert sweep.at_start(math.radians(10.0))  # the other way from the second angle
+        assert sweep.at_start(math.radians(21.0))  # the other way, as near
         assert not sweep.at_start(math.radians(41.0)) and not sweep.at_start(sweep.angles[2])
+        # on its way across the sweep passes near the first angle (22.5 deg) and goes on beyond
+        across = [round(math.degrees(a), 1) for a in sweep.angles[4:] if sweep.at_start(a)]
+        assert across == [22.5]
     finally:
         pan.close()
