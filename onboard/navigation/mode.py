@@ -659,21 +659,21 @@ class NavigationMode:
 
     def _sweep_step(self, percept: Percept) -> tuple[str | None, int]:
         """Look for the current waypoint at the sweep's angles; lost -> relocalize and re-plan."""
-        target = self.waypoints[0]
+        target, sweep = self.waypoints[0], self.sweep
         obs = percept.observation
-        assert obs is not None
+        assert obs is not None and sweep is not None
         view, phi = percept.view, percept.phi
         self.last_obs = obs
         # found needs more than the servo needs to keep going (hysteresis: no found/lost flapping)
         found = obs.usable and obs.inliers >= self.link_inliers
         if found and target.vertex is not None:
             self.outcome.accepted.append((view.frame.seq, target.vertex, "found"))
-        if found and self.sweep is not None and self.sweep.at_start(phi):
+        if found and sweep.at_start(phi):
             # found again where it was lost: a few noisy frames, not a lost view; the servo goes
             # on in its stage, the camera back where it left it (starting over from stage 1 near
             # the goal, the hard campaign's mission 3 lost and found its goal 92 times in 470 s
             # and never settled)
-            self.robot.pan.set_target(self.sweep.start)
+            self.robot.pan.set_target(sweep.start)
             self.phase, self.sweep = Phase.FOLLOW, None
             self.state = self.servo.resume(self.state)
             return "found", obs.matches

@@ -42,7 +42,7 @@ class Sweep:
         """Pan angle ``phi`` is within half a step of the first angle (a frame taken on the way
         to the second, or at the first and in after the sweep moved on; the sweep crosses the
         first angle again on its way across, and frames there count too)."""
-        return len(self.angles) == 1 or abs(phi - self.angles[0]) < abs(self.angles[1] - self.angles[0]) / 2
+        return len(self.angles) == 1 or abs(phi - self.start) < abs(self.angles[1] - self.start) / 2
 
     @property
     def target(self) -> float:
