@@ -12,7 +12,7 @@ from onboard.clock import RealClock
 from onboard.config import Config, load_config
 from onboard.configfile import update_config_file
 from onboard.drivers import open_camera
-from onboard.drivers.camera import IMAGE_SUFFIXES
+from onboard.drivers.camera import IMAGE_SUFFIXES, ReplayEnded
 from onboard.errors import InputFileError, UserInputError
 from onboard.vision.calibration import Board, Calibration, ViewSelector, at_resolution, calibrate, detect_board
 from onboard.vision.features import read_image
@@ -69,24 +69,34 @@ def _from_files(spec: str, board: Board, selector: ViewSelector, quiet: bool) ->
 
 
 def _live(cfg: Config, board: Board, selector: ViewSelector, args: argparse.Namespace) -> None:
+    """Views from the camera: a webcam's newest frame each time (its thread reads them as they come);
+    a replay's frames each in turn, however long the detection takes (a recording has no "now": paced
+    in real time, a busy machine skipped most of them), until it ends."""
     clock = RealClock()
-    camera = open_camera(cfg.camera, clock=clock, threaded=True)
+    replay = cfg.camera.kind == "replay"
+    camera = open_camera(cfg.camera, clock=clock, threaded=not replay)
+    ended: str | None = None
     try:
         end = clock.now() + args.max_seconds
         seen = -1
         while len(selector.accepted) < args.views and clock.now() < end:
             frame = camera.latest()
             if frame.seq == seen:
-                clock.sleep(0.02)
+                if replay:
+                    camera.pump()
+                else:
+                    clock.sleep(0.02)
                 continue
             seen = frame.seq
             view = detect_board(frame.image, board, f"frame {frame.seq}", fast=True)
             if selector.offer(view) and not args.json:
                 progress(f"view {len(selector.accepted)}/{args.views} taken (frame {frame.seq}); move the board")
+    except ReplayEnded as err:
+        ended = str(err)
     finally:
         camera.close()
     if len(selector.accepted) < args.views and not args.json:
-        progress(f"--max-seconds {args.max_seconds:g} reached with {len(selector.accepted)} views")
+        progress(f"{ended or f'--max-seconds {args.max_seconds:g} reached'} with {len(selector.accepted)} views")
 
 
 def _run(args: argparse.Namespace) -> int:

@@ -106,6 +106,27 @@ def test_live_views_from_the_replay_camera(left_images: Path, tmp_path: Path) ->
     assert doc["camera"]["fx"] == pytest.approx(reference()[0][0], rel=0.03)
 
 
+def test_a_replay_is_looked_at_frame_by_frame_and_its_end_stops_the_views(left_images: Path, tmp_path: Path) -> None:
+    """A replay at 240 fps, paced in real time, is over (54 ms) before a few detections end; its
+    frames are looked at each in turn instead. Asked for more views than its 13 images hold, the
+    replay's end stops the taking, and the calibration uses every view it took: as many as the
+    same frames give one by one (every image of the folder is taken or rejected with a reason)."""
+    cfg = tmp_path / "replay.yaml"
+    cfg.write_text(f"camera: {{kind: replay, device: {left_images}, width: 640, height: 480, fps: 240, "
+                   "fx: 500, fy: 500, cx: 320, cy: 240}\n")
+    res = onboard("calibrate", "camera", "--live", "--config", str(cfg), "--views", "50")
+    assert res.returncode == 0, res.stderr
+    taken = res.stderr.count(" taken (frame ")
+    assert taken >= 8 and f"replay ended after 13 frames with {taken} views" in res.stderr
+    assert f"{taken} used" in res.stdout
+    assert doc_views(onboard("calibrate", "camera", "--live", "--config", str(cfg), "--views", "50", "--json")) == taken
+
+
+def doc_views(res: subprocess.CompletedProcess[str]) -> int:
+    assert res.returncode == 0, res.stderr
+    return int(json.loads(res.stdout)["views"])
+
+
 @pytest.mark.slow
 def test_pan_calibration_recovers_a_known_servo_error(tmp_path: Path) -> None:
     """The simulated servo turns 0.9 x commanded + 7 deg; the camera alone must find it."""
