@@ -29,7 +29,9 @@ The robot's place is the nearest verified view (:meth:`Localizer.nearest`): keyf
 route are ~0.5 m apart and look at the same walls, so the best-voted one of two neighbours is as
 often the one behind as the one at the robot. A monocular E has no scale, but the features do:
 the median ratio of the inliers' angular sizes in the two views is the ratio of the two cameras'
-ranges to the scene, 1 at the same range (:func:`range_log`). A place matched image to image has
+ranges to the scene, 1 at the same range (:func:`range_log`). Nearer still is a view that a pure
+rotation explains (``no_baseline``) near the best in the graph: its camera stood where the
+robot's stands. A place matched image to image has
 its neighbours matched the same way (:meth:`Localizer._neighbour_views`): their votes split too.
 
 Verification runs in vote order and skips a candidate whose votes cannot beat the best accepted
@@ -70,6 +72,12 @@ ACCEPTED = ("ok", "no_baseline")
 #: (no range change), was picked 1.4 m off without the share
 NEAR_SHARE = 0.5
 NEAR_MARGIN = 0.05
+#: a view a pure rotation explains (``no_baseline``) with NEAR_SHARE of the best's inliers, within
+#: ALIAS_HOPS of it in the graph, is the place. Measured (issue 12, hard world, the other robot's
+#: views at 800 random poses in each robot's seed-1 campaign map, seed 5): 27 of the 503 places
+#: taken change, 24 nearer the robot (median of the 27: 0.23 -> 0.14 m), 3 farther by <= 0.05 m;
+#: places over 1 m away stay 12. Two of those 12 had such a view 0.09-0.2 m from the robot but
+#: more than ALIAS_HOPS from the best: not taken, as a pure rotation maps a fixture onto its twin
 #: a place matched image to image has its neighbours matched so too, this many of them (the
 #: best-voted). Measured (issue 12, hard world, the other robot's views at 300 random poses in
 #: each robot's map, bench places' draw, seeds 3 and 4): places 1.0-4.7 m from the robot 18 of 389
@@ -315,14 +323,22 @@ class Localizer:
             self.verify(ev, int(v))
 
     def nearest(self, ev: Evidence, neighbours_of: Callable[[int], Iterable[int]]) -> Verification | None:
-        """The best verification, or the graph neighbour of it that verifies (on its own pairs,
-        :meth:`_neighbour_views`) with :data:`NEAR_SHARE` of its inliers at a range to the scene
-        nearer the query's by :data:`NEAR_MARGIN` or more (the least ``|range_log|``; module doc)."""
+        """The best verification; or, of the views within :data:`ALIAS_HOPS` of it that verify with
+        :data:`NEAR_SHARE` of its inliers, the one a pure rotation explains (``no_baseline``: its
+        camera stood where the query's stands; the most inliers of those; farther off, a pure
+        rotation also maps a fixture onto its twin), else the graph neighbour of it that verifies
+        (on its own pairs, :meth:`_neighbour_views`) at a range to the scene nearer the query's by
+        :data:`NEAR_MARGIN` or more (the least ``|range_log|``; module doc)."""
         best = ev.best()
         if best is None or self.appearances_of is None:
             return best
         near = [ver for ver in self._neighbour_views(ev, best, neighbours_of)
                 if ver.accepted and ver.inliers >= NEAR_SHARE * best.inliers]
+        place = within_hops(best.vertex, ALIAS_HOPS, neighbours_of)
+        still = [ver for ver in ev.verified.values() if ver.vertex in place and ver.accepted
+                 and ver.two_view.status == "no_baseline" and ver.inliers >= NEAR_SHARE * best.inliers]
+        if still:
+            return max(still, key=lambda v: (v.inliers, v.votes, -v.vertex))
         if not near:
             return best
         appearances_of = self.appearances_of

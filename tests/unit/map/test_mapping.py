@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -196,6 +198,51 @@ def test_place_rule_keeps_one_entry_per_landmark_where_the_paper_rule_duplicates
     # measured: paper 1.40 entries per landmark, 79 % of a new frame's features pass; place 1.12, 87 %
     assert paper_dup > 1.3 and place_dup < 1.2
     assert place_pass > paper_pass + 0.04
+
+
+@pytest.mark.parametrize("z0", [1.0, 3.0, 5.0])
+def test_a_keyframe_that_stood_where_the_robot_stands_is_the_place_within_a_few_graph_edges(
+        z0: float, make_mapper: MapperFactory, world: CorridorWorld) -> None:
+    """Keyframes 0.5 m apart; the one at the robot's own spot (z0) was taken turned 0.6 rad, so it
+    shares only part of the robot's view and verifies with fewer inliers than the one 0.5 m behind
+    (the most inliers), but a pure rotation explains it (``no_baseline``). Given both
+    verifications, Localizer.nearest takes it when the graph (a chain here) puts it two edges from
+    the best; four edges away (beyond ALIAS_HOPS) it does not: a pure rotation also maps a
+    fixture onto its twin elsewhere, and the place is then the best or a neighbour of it."""
+    m = make_mapper()
+    rng = np.random.default_rng(0)
+
+    def keyframe(z: float, yaw: float = 0.0) -> int:
+        vertex = m.insert(world.view(z, CAM, rng, yaw=yaw).features, f"z={z:g}").vertex
+        assert vertex is not None
+        return vertex
+
+    behind, back2, at, ahead, ahead2 = (keyframe(z, 0.6 if z == z0 else 0.0)
+                                        for z in (z0 - 0.5, z0 - 1.0, z0, z0 + 0.5, z0 + 1.0))
+    far = [keyframe(z) for z in (30.0, 40.0)]
+    q = m.query(world.view(z0, CAM_OTHER, rng).features, CAM_OTHER)
+
+    def chain(*vertices: int) -> dict[int, list[int]]:
+        graph: dict[int, list[int]] = {v: [] for v in vertices}
+        for a, b in itertools.pairwise(vertices):
+            graph[a].append(b)
+            graph[b].append(a)
+        return graph
+
+    for graph, place_is_at in ((chain(ahead2, ahead, behind, back2, at), True),
+                               (chain(ahead2, ahead, behind, back2, far[0], far[1], at), False)):
+        ev = m.localizer.evidence(q, m.n_vertices)
+        m.localizer.verify_candidates(ev, 3)
+        view_at = m.localizer.verify(ev, at)
+        best = ev.best()
+        assert best is not None and best.vertex == behind
+        assert view_at.accepted and view_at.two_view.status == "no_baseline" and view_at.inliers < best.inliers
+        chosen = m.localizer.nearest(ev, graph.__getitem__)
+        assert chosen is not None
+        if place_is_at:
+            assert chosen.vertex == at
+        else:
+            assert chosen.vertex != at and _z(m, chosen.vertex) in (z0 - 1.0, z0 - 0.5, z0 + 0.5)
 
 
 @pytest.mark.parametrize("path", ["voted", "direct"])
