@@ -278,11 +278,11 @@ def run_mapping(robot: Robot, mapper: Mapper, teleop: TeleopSource, settings: Lo
 
 
 def run_navigation(robot: Robot, mapper: Mapper, goal: Query, settings: LoopSettings, *,
-                   goal_label: str = "goal", max_replans: int = 3,
+                   goal_label: str = "goal",
                    goal_image: NDArray[np.uint8] | None = None) -> RunResult:
     """Navigate to the goal view; the outcome says success or the stated failure. ``goal_image``:
     the goal photo, the thumbnail of the goal's vertex when the map does not have it yet."""
-    mode = NavigationMode(robot, mapper, goal, goal_label=goal_label, max_replans=max_replans,
+    mode = NavigationMode(robot, mapper, goal, goal_label=goal_label,
                           worker=settings.perception_worker(robot), goal_image=goal_image)
     report = _run(robot.cfg, robot, mode, "navigate", settings, [("perception", mode.perception.close)], mapper)
     if mode.phase not in (Phase.DONE, Phase.FAILED):

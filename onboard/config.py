@@ -244,6 +244,9 @@ class ControlConfig:
     # with 3 the servo lost it, the sweep found it and lost it again for a minute; with 6: 4/8
     # missions against 2/8, none lost that 3 reached
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
+    max_replans: int = spec(3, lo=0, hi=100,
+                            doc="times the robot localizes again and re-plans (a waypoint lost, timed out, a bump) "
+                                "before the run fails")
     # issue 12, the hard campaign's mission 13: stage 4 "reached" a goal view of 4-22 inliers (median
     # 13) 0.30 m / 4.9 deg off it. 15 = vision.min_inliers' default, what verifies a place
     goal_min_inliers: int = spec(15, lo=0, hi=100000,

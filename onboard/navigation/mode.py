@@ -104,7 +104,7 @@ class NavigationMode:
     GOAL_CORRECTIONS = 2
 
     def __init__(self, robot: Robot, mapper: Mapper, goal_query: Query, *,
-                 goal_label: str = "goal", max_replans: int = 3,
+                 goal_label: str = "goal",
                  worker: PerceptionWorker[Percept] | None = None, goal_image: NDArray[np.uint8] | None = None) -> None:
         self.robot, self.mapper = robot, mapper
         #: set when the run should end (the loop is asked to stop after this tick)
@@ -121,7 +121,7 @@ class NavigationMode:
         self.goal_query, self.goal_label = goal_query, goal_label
         #: the goal photo, for the thumbnail of its vertex if it must be inserted
         self.goal_image = goal_image
-        self.max_replans = max_replans
+        self.max_replans = cfg.control.max_replans
         self.goal_vertex = self._goal_vertex()
         #: counts phase changes: a percept is for the phase (and waypoint) it was computed in
         self.epoch = 0

@@ -108,6 +108,7 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
     """One navigation run on a copy of the map; the camera covered in ``occlusions``, the wheels
     held and stalled in ``stalls`` (sim s windows)."""
     cfg = cfg or corridor.cfg
+    cfg = dataclasses.replace(cfg, control=dataclasses.replace(cfg.control, max_replans=max_replans))
     work.mkdir(parents=True, exist_ok=True)
     map_path = work / "map.sqlite"
     shutil.copyfile(corridor.map_path, map_path)
@@ -119,7 +120,7 @@ def navigate(corridor: Corridor, work: Path, *, occlusions: Sequence[tuple[float
         with Mapper.open(map_path, rig.cfg) as mapper:
             goal = goal_query(corridor.goal_image, corridor.camera, cfg)
             settings = LoopSettings(clock, simulated=True, max_seconds=MAX_S, runlog_path=work / "navigation.jsonl")
-            result = run_navigation(rig.robot, mapper, goal, settings, goal_label=GOAL_LABEL, max_replans=max_replans)
+            result = run_navigation(rig.robot, mapper, goal, settings, goal_label=GOAL_LABEL)
     finally:
         rig.close()
     assert result.navigation is not None and result.runlog is not None
