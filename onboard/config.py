@@ -244,7 +244,11 @@ class ControlConfig:
     # with 3 the servo lost it, the sweep found it and lost it again for a minute; with 6: 4/8
     # missions against 2/8, none lost that 3 reached
     lost_ticks: int = spec(6, lo=1, hi=1000, doc="consecutive unusable views (robot held still) before LOST")
-    max_replans: int = spec(3, lo=0, hi=100,
+    # issue 12, the hard campaign (seed 1, maps built once): 9 of its first 46 missions failed when
+    # they needed a 4th re-plan; with 6, 3 of them reach their goals (7, 25, 26, after 5-6), 3 time
+    # out at 600 s instead, 3 fail at the new limit; the 9 missions' wrong places 21 -> 29. The
+    # other 37 never needed a 4th
+    max_replans: int = spec(6, lo=0, hi=100,
                             doc="times the robot localizes again and re-plans (a waypoint lost, timed out, a bump) "
                                 "before the run fails")
     # issue 12, the hard campaign's mission 13: stage 4 "reached" a goal view of 4-22 inliers (median
