@@ -335,6 +335,7 @@ class Localizer:
         near = [ver for ver in self._neighbour_views(ev, best, neighbours_of)
                 if ver.accepted and ver.inliers >= NEAR_SHARE * best.inliers]
         place = within_hops(best.vertex, ALIAS_HOPS, neighbours_of)
+        # ev.verified now holds the neighbours' verifications too (_neighbour_views above)
         still = [ver for ver in ev.verified.values() if ver.vertex in place and ver.accepted
                  and ver.two_view.status == "no_baseline" and ver.inliers >= NEAR_SHARE * best.inliers]
         if still:
