@@ -121,7 +121,6 @@ class NavigationMode:
         self.goal_query, self.goal_label = goal_query, goal_label
         #: the goal photo, for the thumbnail of its vertex if it must be inserted
         self.goal_image = goal_image
-        self.max_replans = cfg.control.max_replans
         self.goal_vertex = self._goal_vertex()
         #: counts phase changes: a percept is for the phase (and waypoint) it was computed in
         self.epoch = 0
@@ -401,7 +400,7 @@ class NavigationMode:
         if recoverable and self.phase == Phase.BACK_OFF:
             self.robot.base.clear_safety()
             return cause
-        if not recoverable or self.outcome.replans >= self.max_replans:
+        if not recoverable or self.outcome.replans >= self.control.max_replans:
             self._finish(False, {"bump": "bumped", "stall": "stalled"}.get(cause, f"safety stop: {stop}"))
             return cause
         target = self.waypoints[0] if self.phase in (Phase.FOLLOW, Phase.HOP) else None
@@ -648,8 +647,8 @@ class NavigationMode:
         return STOP, event
 
     def _replan(self, why: str) -> str:
-        """Localize globally again and re-plan, up to max_replans times; then the run fails."""
-        if self.outcome.replans >= self.max_replans:
+        """Localize globally again and re-plan, up to control.max_replans times; then the run fails."""
+        if self.outcome.replans >= self.control.max_replans:
             self._finish(False, f"lost: {why} after {self.outcome.replans} re-plans")
             return "lost"
         self.outcome.replans += 1
