@@ -1,4 +1,4 @@
-"""``onboard bench perception``: SIFT + localization per 320x240 frame against a ~10k-feature map."""
+"""``onboard bench perception``: SIFT + localization, and SIFT + the waypoint observation, per 320x240 frame."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from onboard.sim.robots import CONFIG_DIR
 
 
 def register(sub: argparse._SubParsersAction) -> None:  # type: ignore[type-arg]
-    p = sub.add_parser("perception", help="SIFT + localization per frame against a ~10k-feature map (target 60 Hz)")
+    p = sub.add_parser("perception", help="SIFT + localization or a waypoint observation per frame (target 60 Hz)")
     p.add_argument("--config", default=str(CONFIG_DIR / "sim-create.yaml"), help="robot config (camera, vision)")
     config_overrides(p)
     p.add_argument("--features", type=int, default=10_000, help="map size in DB features (default 10000)")
