@@ -19,6 +19,7 @@ instead of a localization: ``waypoint_cpu_ms`` times
 :func:`~onboard.navigation.percept.observe_target` of each held-out frame against the map vertex
 the frame before it was placed at (ratio-test matches, E by RANSAC, the error signals), and
 ``follow_step_cpu_ms`` adds the frame's SIFT; ``waypoint_inliers`` is the median of its inliers.
+A figure with nothing to time (no map frame was placed) is null.
 """
 
 from __future__ import annotations
@@ -117,7 +118,7 @@ def run(cfg: Config, *, target_features: int = 10_000, queries: int = 100, seed:
             "step_cpu_hz": round(1000.0 / float(np.median(step_cpu)), 1),
             "bare_sift_cpu_ms": _pct(bare_cpu),
             "waypoint_cpu_ms": _pct(waypoint_cpu), "follow_step_cpu_ms": _pct(follow_cpu),
-            "waypoint_inliers": float(np.median(waypoint_inliers)) if waypoint_inliers else 0.0,
+            "waypoint_inliers": float(np.median(waypoint_inliers)) if waypoint_inliers else None,
             "target_hz": 60,
         }
 
