@@ -8,8 +8,9 @@ from onboard.sim.robots import robot_config
 
 def test_each_held_out_frame_is_timed_against_the_waypoint_before_it_and_verifies() -> None:
     """A held-out frame lies 0.1 m past the map frame before it on the corridor loop: the servo's
-    observation of that frame's vertex verifies as a map link would, and is timed with SIFT as the
-    step of a robot following its route."""
+    observation of that frame's vertex is timed with SIFT as the step of a robot following its
+    route, and the median of those observations verifies as a map link would (the bench reports
+    the median, not each frame's inliers)."""
     cfg = robot_config("create")
     doc = run(cfg, target_features=1500, queries=5)
     assert doc["queries"] >= 3 and doc["localized_share"] == 1.0
